@@ -1,0 +1,7 @@
+"""hsmm_drake: movements as blends of stable linear systems weighted by HSMM-family filters.
+
+Implements Calinon, Pistillo and Caldwell, "Encoding the time and space constraints of a task in
+explicit-duration Hidden Markov Model" (IROS 2011) on top of Drake.
+"""
+
+__version__ = "0.1.0"

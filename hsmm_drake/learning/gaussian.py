@@ -1,0 +1,67 @@
+"""Multivariate Gaussian helpers with precomputed factors (log-pdf of K states at once)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._kernels import log_gauss
+
+LOG_2PI = np.log(2.0 * np.pi)
+
+
+def regularized_covariance(X: np.ndarray, weights: np.ndarray, mean: np.ndarray, reg: float) -> np.ndarray:
+    """Weighted covariance sum_n w_n (x_n - mean)(x_n - mean)^T / sum_n w_n + reg * I."""
+    diff = X - mean
+    total = weights.sum()
+    cov = (weights[:, None] * diff).T @ diff / total
+    cov = 0.5 * (cov + cov.T)
+    return cov + reg * np.eye(X.shape[1])
+
+
+def check_gaussians(means, covars) -> tuple[np.ndarray, np.ndarray]:
+    means = np.asarray(means, dtype=float)
+    covars = np.asarray(covars, dtype=float)
+    if means.ndim != 2:
+        raise ValueError(f"means must have shape (K, D), got {means.shape}")
+    k, d = means.shape
+    if covars.shape != (k, d, d):
+        raise ValueError(f"covars must have shape ({k}, {d}, {d}) to match means {means.shape}, got {covars.shape}")
+    if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covars))):
+        raise ValueError("means and covars must be finite")
+    if not np.allclose(covars, np.swapaxes(covars, 1, 2), atol=1e-10 * max(1.0, np.abs(covars).max())):
+        raise ValueError("covars must be symmetric")
+    try:
+        np.linalg.cholesky(covars)
+    except np.linalg.LinAlgError:
+        raise ValueError("every covariance must be positive definite (add regularization)") from None
+    return means, covars
+
+
+class GaussianSet:
+    """K Gaussians N(x; mu_k, Sigma_k) with Cholesky factors precomputed once."""
+
+    def __init__(self, means: np.ndarray, covars: np.ndarray):
+        self.means, self.covars = check_gaussians(means, covars)
+        chol = np.linalg.cholesky(self.covars)
+        eye = np.broadcast_to(np.eye(self.n_dims), chol.shape)
+        self._chol_inv = np.ascontiguousarray(np.tril(np.linalg.solve(chol, eye)))   # L^-1, (K, D, D)
+        self._log_norm = (-0.5 * self.n_dims * LOG_2PI
+                          - np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1))
+
+    @property
+    def n_states(self) -> int:
+        return self.means.shape[0]
+
+    @property
+    def n_dims(self) -> int:
+        return self.means.shape[1]
+
+    def log_pdf(self, X: np.ndarray) -> np.ndarray:
+        """Log-densities of the rows of X (N, D) under every Gaussian: (N, K)."""
+        diff = X[:, None, :] - self.means[None, :, :]
+        z = np.einsum("kij,nkj->nki", self._chol_inv, diff)
+        return self._log_norm - 0.5 * np.einsum("nki,nki->nk", z, z)
+
+    def log_pdf_one(self, x: np.ndarray) -> np.ndarray:
+        """Log-densities of one point x (D,) under every Gaussian: (K,). The per-step fast path."""
+        return log_gauss(x, self.means, self._chol_inv, self._log_norm)

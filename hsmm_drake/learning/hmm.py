@@ -1,0 +1,182 @@
+"""Gaussian hidden Markov model learned by Baum-Welch over several sequences (scaled recursions)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import (check_demonstrations, check_n_states, check_params, check_positive,
+                      check_probability_vector, check_transmat)
+from ._em import ConvergenceMonitor, check_em_settings
+from .gaussian import GaussianSet, check_gaussians, regularized_covariance
+from .init import left_to_right_transmat, mean_bin_length, time_bin_gaussians
+
+_MAX_EXP = 700.0
+
+
+def _safe_log(x):
+    with np.errstate(divide="ignore"):
+        return np.log(x)
+
+
+def forward_backward(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndarray):
+    """Scaled forward-backward of one sequence.
+
+    Args:
+        log_b: (N, K) log emission densities.
+
+    Returns:
+        gamma (N, K) state posteriors, xi_sum (K, K) expected transition counts, log-likelihood.
+    """
+    n, k = log_b.shape
+    alpha = np.empty((n, k))
+    log_c = np.empty(n)
+    prior = startprob
+    for t in range(n):
+        u = _safe_log(prior) + log_b[t]
+        m = u.max()
+        a = np.exp(u - m)
+        s = a.sum()
+        alpha[t] = a / s
+        log_c[t] = m + np.log(s)
+        prior = alpha[t] @ transmat
+    g = np.exp(np.minimum(log_b - log_c[:, None], _MAX_EXP))       # N(x_t)/c_t
+    beta = np.ones((n, k))
+    for t in range(n - 2, -1, -1):
+        beta[t] = transmat @ (g[t + 1] * beta[t + 1])
+    gamma = alpha * beta
+    gamma /= gamma.sum(axis=1, keepdims=True)
+    xi_sum = transmat * (alpha[:-1].T @ (g[1:] * beta[1:]))
+    return gamma, xi_sum, float(log_c.sum())
+
+
+class GaussianHMM:
+    """HMM with one full-covariance Gaussian per state.
+
+    Args:
+        n_states: number of states K.
+        left_to_right: start in state 0 and only stay or move one state on (the paper's robot models);
+            otherwise every transition is allowed.
+        reg: added to the diagonal of every covariance.
+        n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by < tol.
+        params: parameters EM updates: 's' startprob, 't' transmat, 'm' means, 'c' covars.
+        init_params: parameters ``fit`` initializes by time bins; the others must already be set
+            (for example with ``from_params``), which is how a model can reuse another's Gaussians.
+    """
+
+    _letters = "stmc"
+
+    def __init__(self, n_states: int, left_to_right: bool = True, reg: float = 1e-6, n_iter: int = 100,
+                 tol: float = 1e-4, params: str = "stmc", init_params: str = "stmc"):
+        self.n_states, self.left_to_right, self.reg = n_states, left_to_right, reg
+        self.n_iter, self.tol, self.params, self.init_params = n_iter, tol, params, init_params
+
+    @classmethod
+    def from_params(cls, startprob, transmat, means, covars, **kwargs) -> "GaussianHMM":
+        means, covars = check_gaussians(means, covars)
+        k = means.shape[0]
+        model = cls(k, **kwargs)
+        model.startprob_ = check_probability_vector("startprob", startprob, k)
+        model.transmat_ = check_transmat(transmat, k, zero_diagonal=False)
+        if np.any(model.transmat_.sum(axis=1) == 0):
+            raise ValueError("every HMM transmat row must sum to 1")
+        model.means_, model.covars_ = means.copy(), covars.copy()
+        return model
+
+    @property
+    def gaussians(self) -> GaussianSet:
+        return GaussianSet(self.means_, self.covars_)
+
+    # -- public API ---------------------------------------------------------------------------
+    def fit(self, demos) -> "GaussianHMM":
+        k = check_n_states(self.n_states)
+        self.reg = check_positive("reg", self.reg, allow_zero=True)
+        n_iter, tol = check_em_settings(self.n_iter, self.tol)
+        check_params("params", self.params, self._letters)
+        check_params("init_params", self.init_params, self._letters)
+        demos = check_demonstrations(demos, n_states=k)
+        self.mean_length_ = float(np.mean([len(x) for x in demos]))
+        self._initialize(demos, k)
+        monitor = ConvergenceMonitor(tol, n_iter, "HMM")
+        while True:
+            stats, ll = self._e_step(demos)
+            self._m_step(stats)
+            if monitor.report(ll):
+                break
+        self.monitor_ = monitor
+        self.n_iter_, self.converged_ = len(monitor.history), monitor.converged
+        return self
+
+    def score(self, demos) -> float:
+        """Total log-likelihood of the demonstrations."""
+        demos = check_demonstrations(demos, n_dims=self.means_.shape[1])
+        g = self.gaussians
+        return float(sum(forward_backward(g.log_pdf(x), self.startprob_, self.transmat_)[2] for x in demos))
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Smoothed state posteriors (N, K) of one sequence."""
+        X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
+        return forward_backward(self.gaussians.log_pdf(X), self.startprob_, self.transmat_)[0]
+
+    def sample(self, n_samples: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
+        """Draw one sequence: observations (n_samples, D) and states (n_samples,)."""
+        rng = np.random.default_rng(random_state)
+        states = np.empty(n_samples, dtype=int)
+        s = rng.choice(self.n_states, p=self.startprob_)
+        for t in range(n_samples):
+            states[t] = s
+            s = rng.choice(self.n_states, p=self.transmat_[s])
+        chol = np.linalg.cholesky(self.covars_)
+        noise = rng.standard_normal((n_samples, self.means_.shape[1]))
+        X = self.means_[states] + np.einsum("nij,nj->ni", chol[states], noise)
+        return X, states
+
+    # -- EM -----------------------------------------------------------------------------------
+    def _initialize(self, demos, k):
+        means, covars = time_bin_gaussians(demos, k, self.reg)
+        if "m" in self.init_params:
+            self.means_ = means
+        if "c" in self.init_params:
+            self.covars_ = covars
+        if "s" in self.init_params:
+            self.startprob_ = np.eye(k)[0] if self.left_to_right else np.full(k, 1.0 / k)
+        if "t" in self.init_params:
+            stay = 1.0 - 1.0 / max(mean_bin_length(demos, k), 1.0 + 1e-9)
+            if self.left_to_right:
+                self.transmat_ = left_to_right_transmat(k, stay)
+            else:
+                self.transmat_ = np.full((k, k), (1.0 - stay) / max(k - 1, 1))
+                np.fill_diagonal(self.transmat_, stay if k > 1 else 1.0)
+        for name in ("startprob_", "transmat_", "means_", "covars_"):
+            if not hasattr(self, name):
+                raise ValueError(f"{name} is not in init_params and was not set (use from_params)")
+
+    def _e_step(self, demos):
+        g = self.gaussians
+        k = self.n_states
+        stats = {"start": np.zeros(k), "trans": np.zeros((k, k)), "gamma": [], "X": demos}
+        total = 0.0
+        for x in demos:
+            gamma, xi_sum, ll = forward_backward(g.log_pdf(x), self.startprob_, self.transmat_)
+            stats["start"] += gamma[0]
+            stats["trans"] += xi_sum
+            stats["gamma"].append(gamma)
+            total += ll
+        return stats, total
+
+    def _m_step(self, stats):
+        if "s" in self.params:
+            self.startprob_ = stats["start"] / stats["start"].sum()
+        if "t" in self.params:
+            rows = stats["trans"].sum(axis=1, keepdims=True)
+            self.transmat_ = np.where(rows > 1e-300, stats["trans"] / np.maximum(rows, 1e-300), self.transmat_)
+        update_gaussians(self, np.vstack(stats["X"]), np.vstack(stats["gamma"]))
+
+
+def update_gaussians(model, X: np.ndarray, gamma: np.ndarray) -> None:
+    """M-step of the output Gaussians; a state that no sample visits keeps its Gaussian."""
+    nk = gamma.sum(axis=0)
+    for k in np.flatnonzero(nk > 1e-10):
+        if "m" in model.params:
+            model.means_[k] = gamma[:, k] @ X / nk[k]
+        if "c" in model.params:
+            model.covars_[k] = regularized_covariance(X, gamma[:, k], model.means_[k], model.reg)

@@ -1,0 +1,1 @@
+"""Scene builders: scenarios as data, turned into Drake diagrams."""

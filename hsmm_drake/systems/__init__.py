@@ -1,0 +1,1 @@
+"""Drake LeafSystems of hsmm_drake (import the submodules directly)."""

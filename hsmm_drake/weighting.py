@@ -1,0 +1,338 @@
+"""The weighting mechanisms of the paper, eqs. (2)-(6), as online filters with one protocol.
+
+Every mechanism has ``reset()``, ``step(x) -> h`` (K,) and ``run(X) -> H`` (N, K); the weights are
+finite, non-negative and sum to 1 at every step. The filter's memory is a flat float vector so a
+Drake system can keep it as discrete state: ``initial_state()`` and the pure
+``advance(state, x) -> (new_state, h)`` (``step`` is ``advance`` on an internal state).
+
+HSMM forms (option ``form``):
+    "occupancy": the filtered probability of being in state i at step n (Yu-Kobayashi residual-duration
+        recursion; exact on the (state, remaining duration) chain).
+    "paper": eq. (5), the probability that a segment of state i ends at step n, with the first
+        segment's term (sum over d up to n, starting from pi) so that the first segment need not end
+        at n = 1. While no segment can end at n (all those probabilities are zero) the weights fall
+        back to the occupancy.
+A state with no outgoing transition (the end of a left-right model) renews its own segment in these
+filters, so the weights stay on it once the movement is over.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.special import logsumexp
+
+from . import _kernels
+from .learning import GaussianHMM, GaussianHSMM, GaussianMixture
+from .learning.gaussian import GaussianSet
+
+MECHANISMS = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized")
+HSMM_FORMS = ("occupancy", "paper")
+DEFAULT_HSMM_FORM = "occupancy"
+_MAX_EXP = 700.0
+
+
+def _normalize_log(u: np.ndarray) -> np.ndarray:
+    """exp(u) / sum(exp(u)), computed without overflow; None if every entry is -inf or NaN."""
+    m = np.max(u)
+    if not np.isfinite(m):
+        return None
+    e = np.exp(u - m)
+    return e / e.sum()
+
+
+def _log(x):
+    with np.errstate(divide="ignore"):
+        return np.log(x)
+
+
+def renewing_transmat(transmat: np.ndarray) -> np.ndarray:
+    """The transition matrix in which a terminal state (zero row) transitions to itself."""
+    a = np.array(transmat, dtype=float)
+    terminal = a.sum(axis=1) == 0
+    a[terminal, terminal] = 1.0
+    return a
+
+
+class Weighting:
+    """Base class: the shared protocol. Subclasses implement ``initial_state`` and ``advance``."""
+
+    name = ""
+
+    def __init__(self, n_states: int, n_dims: int):
+        self.n_states, self.n_dims = int(n_states), int(n_dims)
+        self.reset()
+
+    def initial_state(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def advance(self, state: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        self._state = self.initial_state()
+
+    def check_position(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_dims,):
+            raise ValueError(f"{self.name} weighting: position must have shape ({self.n_dims},), got {x.shape}")
+        if not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):
+            raise ValueError(f"{self.name} weighting: position contains NaN or inf: {x}")
+        return x
+
+    def step(self, x) -> np.ndarray:
+        """Advance the filter by one step at position x (D,) and return the weights h (K,)."""
+        self._state, h = self.advance(self._state, self.check_position(x))
+        return h
+
+    def run(self, X) -> np.ndarray:
+        """Reset, then step through the rows of X (N, D); returns H (N, K)."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.n_dims:
+            raise ValueError(f"{self.name} weighting: trajectory must have shape (N, {self.n_dims}), got {X.shape}")
+        self.reset()
+        return np.array([self.step(x) for x in X]).reshape(len(X), self.n_states)
+
+
+class TimeWeighting(Weighting):
+    """Eq. (2): Gaussian kernels in time with centres equally spaced over ``n_steps``.
+
+    Centres are mu_i = (i + 1/2) n_steps / K (steps, the first step being n = 1) and the standard
+    deviation ``sigma`` defaults to half the spacing n_steps / K.
+    """
+
+    name = "time"
+
+    def __init__(self, n_states: int, n_dims: int, n_steps: float, sigma: float | None = None):
+        if not np.isfinite(n_steps) or n_steps <= 0:
+            raise ValueError(f"time weighting: n_steps must be > 0, got {n_steps!r}")
+        spacing = n_steps / n_states
+        self.centres = (np.arange(n_states) + 0.5) * spacing
+        self.sigma = 0.5 * spacing if sigma is None else float(sigma)
+        if not np.isfinite(self.sigma) or self.sigma <= 0:
+            raise ValueError(f"time weighting: sigma must be > 0, got {sigma!r}")
+        super().__init__(n_states, n_dims)
+
+    def initial_state(self):
+        return np.zeros(1)
+
+    def advance(self, state, x):
+        n = state[0] + 1.0
+        return np.array([n]), _kernels.softmax(-0.5 * ((n - self.centres) / self.sigma) ** 2)
+
+
+class GMMWeighting(Weighting):
+    """Eq. (3): h_i proportional to N(x; mu_i, Sigma_i) (no priors, as printed)."""
+
+    name = "gmm"
+
+    def __init__(self, gaussians: GaussianSet):
+        self.gaussians = gaussians
+        super().__init__(gaussians.n_states, gaussians.n_dims)
+
+    def initial_state(self):
+        return np.zeros(0)
+
+    def advance(self, state, x):
+        return state, _kernels.softmax(self.gaussians.log_pdf_one(x))
+
+
+class HMMWeighting(Weighting):
+    """Eq. (4), the normalized HMM forward variable; ``transition_only`` gives tHMM."""
+
+    def __init__(self, gaussians: GaussianSet, startprob, transmat, transition_only: bool = False):
+        self.gaussians, self.transition_only = gaussians, transition_only
+        self.name = "thmm" if transition_only else "hmm"
+        self.startprob = np.asarray(startprob, dtype=float)
+        self.transmat = np.ascontiguousarray(transmat, dtype=float)
+        self._no_obs = np.zeros(gaussians.n_states)
+        super().__init__(gaussians.n_states, gaussians.n_dims)
+
+    def initial_state(self):
+        return np.zeros(self.n_states + 1)        # [h of the last step, started flag]
+
+    def advance(self, state, x):
+        log_b = self._no_obs if self.transition_only else self.gaussians.log_pdf_one(x)
+        new = _kernels.hmm_advance(state, log_b, not self.transition_only, self.startprob, self.transmat)
+        return new, new[:self.n_states]
+
+
+class HSMMWeighting(Weighting):
+    """Eq. (5), HSMM forward variable; ``transition_only`` gives tHSMM (durations and transitions).
+
+    The filter keeps alpha_hat(i, d) = P(state i, remaining duration d | x_1..x_{n-1}) for
+    d = 1..dmax (K x dmax numbers); one step costs O(K dmax + K^2) with no exp over the history.
+    """
+
+    def __init__(self, gaussians: GaussianSet, startprob, transmat, duration_pmf, transition_only: bool = False,
+                 form: str = DEFAULT_HSMM_FORM):
+        if form not in HSMM_FORMS:
+            raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
+        self.gaussians, self.transition_only, self.form = gaussians, transition_only, form
+        self.name = "thsmm" if transition_only else "hsmm"
+        self.startprob = np.asarray(startprob, dtype=float)
+        self.transmat = np.ascontiguousarray(renewing_transmat(transmat))
+        self.pmf = np.ascontiguousarray(duration_pmf, dtype=float)
+        self.dmax = self.pmf.shape[1]
+        super().__init__(gaussians.n_states, gaussians.n_dims)
+
+    def initial_state(self):
+        return (self.startprob[:, None] * self.pmf).ravel()
+
+    def advance(self, state, x):
+        pred = state.reshape(self.n_states, self.dmax)
+        log_b = None if self.transition_only else self.gaussians.log_pdf_one(x)
+        new, h = _kernels.hsmm_step(pred, log_b, self.transmat, self.pmf, self.form == "paper")
+        return new.ravel(), h
+
+
+class GeneralizedWeighting(Weighting):
+    """Eq. (6) with continuous w1, w2 in [0, 1], evaluated literally in log space.
+
+        alpha_{i,n} = N_i(x_n)^w1 [ sum_{d<=min(dmax,n)} nu_{i,n-d+1} p_i(d) (prod_{s=n-d+1}^{n-1} N_i(x_s))^(w1 w2) ]^w2
+        nu_{i,1} = pi_i,  nu_{i,t} = sum_j alpha_{j,t-1} a_ji
+
+    (w1, w2) = (1, 0) is GMM, (1, 1) HSMM and (0, 1) tHSMM. ``form="paper"`` normalizes alpha (a
+    segment of i ends at n); ``form="occupancy"`` replaces p_i(d) by the survivor sum_{d'>=d} p_i(d')
+    in the readout, which is the state occupancy at the corners. The history is stored relative to
+    a common scale exp(c) so that nothing underflows, also for w2 < 1 where the recursion is not
+    homogeneous.
+    """
+
+    name = "generalized"
+
+    def __init__(self, gaussians: GaussianSet, startprob, transmat, duration_pmf, w1: float, w2: float,
+                 form: str = DEFAULT_HSMM_FORM):
+        for label, w in (("w1", w1), ("w2", w2)):
+            if not (isinstance(w, (int, float, np.floating, np.integer)) and 0.0 <= float(w) <= 1.0):
+                raise ValueError(f"{label} must be a number in [0, 1], got {w!r}")
+        if form not in HSMM_FORMS:
+            raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
+        self.gaussians, self.w1, self.w2, self.form = gaussians, float(w1), float(w2), form
+        self.log_startprob = _log(np.asarray(startprob, dtype=float))
+        self.log_transmat = _log(renewing_transmat(transmat))
+        pmf = np.asarray(duration_pmf, dtype=float)
+        self.dmax = pmf.shape[1]
+        self.log_pmf = _log(pmf).T                                       # (dmax, K)
+        self.log_survivor = _log(np.cumsum(pmf[:, ::-1], axis=1)[:, ::-1]).T
+        super().__init__(gaussians.n_states, gaussians.n_dims)
+
+    # state: [n, c, log alpha~_{n} (K), log nu~ history (dmax, K; lag 0 = newest), log N history (dmax, K)]
+    def _split(self, state):
+        k, dm = self.n_states, self.dmax
+        return (state[0], state[1], state[2:2 + k], state[2 + k:2 + k + dm * k].reshape(dm, k),
+                state[2 + k + dm * k:].reshape(dm, k))
+
+    def initial_state(self):
+        k, dm = self.n_states, self.dmax
+        state = np.zeros(2 + k + 2 * dm * k)
+        state[2 + k:2 + k + dm * k] = -np.inf
+        return state
+
+    def advance(self, state, x):
+        n, c, log_alpha, nu_hist, l_hist = self._split(state)
+        k, dm, w1, w2 = self.n_states, self.dmax, self.w1, self.w2
+        log_nu = self.log_startprob - c if n == 0 else logsumexp(log_alpha[:, None] + self.log_transmat, axis=0)
+        nu_hist = np.vstack([log_nu[None, :], nu_hist[:-1]])
+        windows = np.zeros((dm, k))                   # sum of log N_i(x_s), s = n-d+2 .. n (before this step)
+        np.cumsum(l_hist[:-1], axis=0, out=windows[1:])
+        l_now = self.gaussians.log_pdf_one(x) if w1 > 0 else np.zeros(k)
+
+        def bracket(log_dur):
+            terms = nu_hist + log_dur + (w1 * w2) * windows
+            return logsumexp(terms, axis=0)
+
+        if w2 == 0.0:
+            new_alpha = w1 * l_now
+            h = _normalize_log(new_alpha)
+        else:
+            new_alpha = w1 * l_now + w2 * bracket(self.log_pmf) + (w2 - 1.0) * c
+            h_occ = _normalize_log(w1 * l_now + w2 * bracket(self.log_survivor))
+            h = _normalize_log(new_alpha) if self.form == "paper" else h_occ
+            if h is None:
+                h = h_occ
+        if h is None:
+            h = np.full(k, 1.0 / k)
+        shift = np.max(new_alpha)
+        if np.isfinite(shift):
+            new_alpha = new_alpha - shift
+            nu_hist = nu_hist - shift
+            c = c + shift
+        l_hist = np.vstack([l_now[None, :], l_hist[:-1]])
+        new_state = np.concatenate([[n + 1, c], new_alpha, nu_hist.ravel(), l_hist.ravel()])
+        return new_state, h
+
+
+def _hsmm_of(model, name):
+    if not isinstance(model, GaussianHSMM):
+        raise ValueError(f"the {name!r} weighting needs a GaussianHSMM, got {type(model).__name__}")
+    return model
+
+
+def _hmm_of(model, name):
+    if isinstance(model, GaussianHSMM):
+        return model.to_hmm()
+    if isinstance(model, GaussianHMM):
+        return model
+    raise ValueError(f"the {name!r} weighting needs a GaussianHMM or GaussianHSMM, got {type(model).__name__}")
+
+
+def _pmf(model, options):
+    dmax = options.pop("dmax", None)
+    scale = float(options.pop("duration_scale", 1.0))
+    if dmax is not None and (not isinstance(dmax, (int, np.integer)) or dmax < 1):
+        raise ValueError(f"dmax must be an integer >= 1, got {dmax!r}")
+    if not np.isfinite(scale) or scale <= 0:
+        raise ValueError(f"duration_scale must be > 0, got {scale!r}")
+    if dmax is None:
+        dmax = int(np.ceil(model.dmax_ * scale))
+    return model.duration_pmf(dmax, scale)
+
+
+def _default_n_steps(model):
+    if isinstance(model, GaussianHSMM):
+        return model.expected_length()
+    length = getattr(model, "mean_length_", None)
+    if length is None:
+        raise ValueError("the 'time' weighting needs n_steps for a model without explicit durations")
+    return length
+
+
+def make_weighting(name: str, model, **options) -> Weighting:
+    """Build a weighting mechanism from its name and a fitted model.
+
+    Args:
+        name: one of "time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized".
+        model: a fitted GaussianMixture, GaussianHMM or GaussianHSMM; its output Gaussians are shared.
+        options: ``n_steps``, ``sigma`` (time); ``form``, ``dmax``, ``duration_scale`` (hsmm, thsmm,
+            generalized); ``w1``, ``w2`` (generalized).
+    """
+    if name not in MECHANISMS:
+        raise ValueError(f"unknown weighting mechanism {name!r}; valid names: {', '.join(MECHANISMS)}")
+    if not isinstance(model, (GaussianMixture, GaussianHMM, GaussianHSMM)) or not hasattr(model, "means_"):
+        raise ValueError("make_weighting needs a fitted GaussianMixture, GaussianHMM or GaussianHSMM")
+    options = dict(options)
+    gaussians = model.gaussians
+    if name == "time":
+        w = TimeWeighting(model.n_states, gaussians.n_dims, options.pop("n_steps", None) or _default_n_steps(model),
+                          options.pop("sigma", None))
+    elif name == "gmm":
+        w = GMMWeighting(gaussians)
+    elif name in ("hmm", "thmm"):
+        hmm = _hmm_of(model, name)
+        w = HMMWeighting(gaussians, hmm.startprob_, hmm.transmat_, transition_only=name == "thmm")
+    elif name in ("hsmm", "thsmm"):
+        hsmm = _hsmm_of(model, name)
+        form = options.pop("form", DEFAULT_HSMM_FORM)
+        w = HSMMWeighting(gaussians, hsmm.startprob_, hsmm.transmat_, _pmf(hsmm, options),
+                          transition_only=name == "thsmm", form=form)
+    else:
+        hsmm = _hsmm_of(model, name)
+        if "w1" not in options or "w2" not in options:
+            raise ValueError("the 'generalized' weighting needs w1 and w2 (numbers in [0, 1])")
+        w1, w2, form = options.pop("w1"), options.pop("w2"), options.pop("form", DEFAULT_HSMM_FORM)
+        w = GeneralizedWeighting(gaussians, hsmm.startprob_, hsmm.transmat_, _pmf(hsmm, options), w1, w2, form)
+    if options:
+        raise ValueError(f"unknown options for the {name!r} weighting: {sorted(options)}")
+    return w
