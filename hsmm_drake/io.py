@@ -1,0 +1,469 @@
+"""Save and load a learned model: a GaussianHSMM and, optionally, its stable linear systems.
+
+The file is a plain ``.npz`` archive (``np.savez``) of numeric and string arrays only: nothing is
+pickled on writing, and reading uses ``np.load(..., allow_pickle=False)``, so loading a file
+never runs code from it. Every entry is checked on loading; a bad file raises
+:class:`ModelFileError` with a message naming the file and the problem.
+
+Format ``"hsmm_drake-model"``, version 1. Entries (K states, D dimensions):
+
+==================  ===================  =============================================
+entry               dtype / shape        meaning
+==================  ===================  =============================================
+format              str                  ``"hsmm_drake-model"``
+version             int                  ``1``
+startprob           float (K,)           ``hsmm.startprob_``
+transmat            float (K, K)         ``hsmm.transmat_`` (zero diagonal)
+means               float (K, D)         ``hsmm.means_``
+covars              float (K, D, D)      ``hsmm.covars_``
+duration_means      float (K,)           ``hsmm.duration_means_`` (steps)
+duration_vars       float (K,)           ``hsmm.duration_vars_`` (steps^2)
+dmax                int                  ``hsmm.dmax_``
+hyperparameters     str (JSON object)    dmax (int or null), left_to_right, reg,
+                                         min_duration_var, right_censored, n_iter, tol,
+                                         params, init_params
+metadata            str (JSON object)    free-form, e.g. ``{"dt": 0.02}``
+mean_length         float (optional)     ``hsmm.mean_length_`` when the model was fitted
+systems_A           float (K, D, D)      ``LinearSystems.A``      } all six present,
+systems_b           float (K, D)         ``LinearSystems.b``      } or none (no
+systems_A_init      float (K, D, D)      ``LinearSystems.A_init`` } systems)
+systems_b_init      float (K, D)         ``LinearSystems.b_init`` }
+systems_eps         float                ``LinearSystems.eps``    }
+systems_solver      str                  ``LinearSystems.solver`` }
+==================  ===================  =============================================
+
+Any other entry is refused (a misspelt ``systems_a`` must not silently drop the systems).
+The round trip is exact: every array comes back bit for bit (the HSMM is validated with
+``GaussianHSMM.from_params`` but keeps the stored arrays, not renormalized copies), and the
+hyperparameters are restored. Fit diagnostics (``monitor_``, ``n_iter_``, ``converged_``) are
+not stored.
+
+Saving validates the model with the same checks as loading (a model that could not be loaded is
+never written) and is atomic: the archive is written to a temporary file in the target folder,
+flushed to disk and moved over the target with ``os.replace``, so a failed save leaves any
+previous file untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .learning._checks import check_params, check_positive
+from .learning._em import check_em_settings
+from .learning.hsmm import GaussianHSMM
+from .learning.stable_ds import _EIG_TOL_REL, LinearSystems, _max_sym_eig, _validate_eps
+
+__all__ = ["FORMAT", "VERSION", "ModelFileError", "load_model", "save_model"]
+
+FORMAT = "hsmm_drake-model"
+"""The ``format`` tag of a model file."""
+VERSION = 1
+"""The format version written by :func:`save_model` (the only one :func:`load_model` reads)."""
+
+_HSMM_ARRAYS = ("startprob", "transmat", "means", "covars", "duration_means", "duration_vars")
+_REQUIRED = ("format", "version", *_HSMM_ARRAYS, "dmax", "hyperparameters", "metadata")
+_SYSTEM_ARRAYS = ("systems_A", "systems_b", "systems_A_init", "systems_b_init")
+_SYSTEM_KEYS = (*_SYSTEM_ARRAYS, "systems_eps", "systems_solver")
+_OPTIONAL = ("mean_length",)
+_KNOWN = frozenset(_REQUIRED + _SYSTEM_KEYS + _OPTIONAL)
+_HYPERPARAMETERS = ("dmax", "left_to_right", "reg", "min_duration_var", "right_censored", "n_iter", "tol",
+                    "params", "init_params")
+_LEARNED = ("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_", "dmax_")
+
+
+class ModelFileError(ValueError):
+    """A model file cannot be read: the message names the file and what is wrong with it."""
+
+
+class _Invalid(ValueError):
+    """A problem with the entries, without the file name (added by the caller)."""
+
+
+# --------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------
+
+
+def save_model(path, hsmm: GaussianHSMM, systems: LinearSystems | None = None,
+               metadata: dict | None = None) -> Path:
+    """Write ``hsmm`` (fitted, or built with ``from_params``), ``systems`` and ``metadata``.
+
+    Args:
+        path: target file; ``.npz`` is appended when the name does not end with it (as
+            ``np.savez`` does). An existing file is replaced atomically.
+        hsmm: the model; its learned attributes and hyperparameters are stored.
+        systems: the stable linear systems (one per HSMM state), or None.
+        metadata: free-form JSON object (str keys; None, bool, int, finite float, str, list,
+            tuple and dict values; tuples come back as lists), e.g. ``{"dt": 0.02}``.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: the model, the systems or the metadata cannot be stored (the message names
+            the attribute or metadata key); nothing is written then.
+        OSError: the file cannot be written; any previous file is left as it was.
+    """
+    path = Path(os.fspath(path))
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    try:
+        entries = _entries(hsmm, systems, metadata)
+        _decode(entries)                 # what is written must load
+    except _Invalid as err:
+        raise ValueError(f"cannot save model to {path}: {err}") from None
+    _write_atomic(path, entries)
+    return path
+
+
+def load_model(path) -> tuple[GaussianHSMM, LinearSystems | None, dict]:
+    """Read a file written by :func:`save_model`.
+
+    Returns:
+        ``(hsmm, systems, metadata)``: the GaussianHSMM, the LinearSystems (None if the file has
+        none) and the metadata dict.
+
+    Raises:
+        ModelFileError: the path is not a file, not an npz archive, holds pickled (object) data,
+            misses or adds entries, has another format tag or version, or holds invalid
+            parameters (wrong or inconsistent shapes, NaN/inf, covariances not positive
+            definite, transmat rows not summing to 1 or 0, nonzero transmat diagonal, startprob
+            not a distribution, non-positive duration variances, dmax < 1, systems without the
+            stability margin max eig((A_i + A_i^T)/2) <= -eps, malformed JSON).
+    """
+    path = Path(os.fspath(path))
+    try:
+        return _decode(_read_entries(path))
+    except _Invalid as err:
+        raise ModelFileError(f"{path}: {err}") from None
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+# --------------------------------------------------------------------------------------------
+
+
+def _entries(hsmm, systems, metadata) -> dict[str, np.ndarray]:
+    """The archive entries of a model (checked by _decode before writing)."""
+    if not isinstance(hsmm, GaussianHSMM):
+        raise _Invalid(f"hsmm must be a GaussianHSMM, got {type(hsmm).__name__}")
+    missing = [name for name in _LEARNED if not hasattr(hsmm, name)]
+    if missing:
+        raise _Invalid(f"the HSMM is not fitted (missing {', '.join(missing)}); fit it or use from_params")
+    if systems is not None and not isinstance(systems, LinearSystems):
+        raise _Invalid(f"systems must be a LinearSystems or None, got {type(systems).__name__}")
+    out = {"format": np.array(FORMAT), "version": np.array(VERSION, dtype=np.int64)}
+    for name in _HSMM_ARRAYS:
+        out[name] = _float_array(f"hsmm.{name}_", getattr(hsmm, name + "_"))
+    out["dmax"] = _int_scalar("hsmm.dmax_", hsmm.dmax_)
+    out["hyperparameters"] = np.array(_dumps(_hyperparameters(hsmm), "hyperparameters"))
+    out["metadata"] = np.array(_metadata_json(metadata))
+    mean_length = getattr(hsmm, "mean_length_", None)
+    if mean_length is not None:
+        out["mean_length"] = _float_array("hsmm.mean_length_", mean_length, ndim=0)
+    if systems is not None:
+        for name in _SYSTEM_ARRAYS:
+            attr = name[len("systems_"):]
+            out[name] = _float_array(f"systems.{attr}", getattr(systems, attr))
+        out["systems_eps"] = _float_array("systems.eps", systems.eps, ndim=0)
+        if not isinstance(systems.solver, str):
+            raise _Invalid(f"systems.solver must be a str, got {type(systems.solver).__name__}")
+        out["systems_solver"] = np.array(systems.solver)
+    for name, value in out.items():   # plain data only: nothing np.savez would pickle
+        assert value.dtype.kind in "fiuU", (name, value.dtype)
+    return out
+
+
+def _float_array(name, value, ndim=None) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise _Invalid(f"{name} is not an array of real numbers ({err})") from None
+    if ndim is not None and arr.ndim != ndim:
+        raise _Invalid(f"{name} must be {'a number' if ndim == 0 else f'{ndim}-D'}, got shape {arr.shape}")
+    return arr
+
+
+def _int_scalar(name, value) -> np.ndarray:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise _Invalid(f"{name} must be an integer, got {value!r}")
+    return np.array(int(value), dtype=np.int64)
+
+
+def _hyperparameters(hsmm) -> dict[str, Any]:
+    """The constructor arguments, as JSON values (numpy scalars become Python ones)."""
+    def plain(value):
+        if isinstance(value, np.generic):
+            return value.item()
+        return value
+    return {name: plain(getattr(hsmm, name)) for name in _HYPERPARAMETERS}
+
+
+def _metadata_json(metadata) -> str:
+    if metadata is None:
+        metadata = {}
+    if not isinstance(metadata, dict):
+        raise _Invalid(f"metadata must be a dict, got {type(metadata).__name__}")
+    _check_json(metadata, "metadata")
+    return _dumps(metadata, "metadata")
+
+
+def _check_json(value, where: str) -> None:
+    """Raise _Invalid naming the first key (path) whose value is not plain JSON."""
+    if value is None or isinstance(value, (bool, int, str)):
+        return
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise _Invalid(f"{where} is {value!r}, which JSON cannot represent")
+        return
+    if isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            _check_json(item, f"{where}[{i}]")
+        return
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise _Invalid(f"{where} has the key {key!r} of type {type(key).__name__}; JSON keys must be str")
+            _check_json(item, f"{where}[{key!r}]")
+        return
+    raise _Invalid(f"{where} is not JSON-serialisable (type {type(value).__name__}): {value!r}")
+
+
+def _dumps(value, what: str) -> str:
+    try:
+        return json.dumps(value, allow_nan=False, ensure_ascii=False)
+    except (TypeError, ValueError) as err:
+        raise _Invalid(f"{what} is not JSON-serialisable: {err}") from None
+
+
+def _write_atomic(path: Path, entries: dict[str, np.ndarray]) -> None:
+    """np.savez into a temporary file beside ``path``, fsync, then os.replace it over ``path``."""
+    folder = path.parent
+    if not folder.is_dir():
+        raise FileNotFoundError(f"cannot save model to {path}: the folder {folder} does not exist")
+    tmp = folder / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)   # mode as umask allows
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **entries)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:                                  # make the rename itself durable (POSIX)
+        dir_fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dir_fd)
+    except OSError:
+        pass
+    finally:
+        os.close(dir_fd)
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------------
+
+
+def _read_entries(path: Path) -> dict[str, np.ndarray]:
+    """All entries of the archive, loaded without pickle; raises _Invalid on any problem."""
+    if not path.exists():
+        raise _Invalid("no such file")
+    if not path.is_file():
+        raise _Invalid("not a file")
+    if not zipfile.is_zipfile(path):
+        raise _Invalid("not an npz (zip) file")
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise _Invalid(f"not a readable npz file ({err})") from None
+    if not isinstance(npz, np.lib.npyio.NpzFile):   # pragma: no cover - a zip always gives an NpzFile
+        raise _Invalid("not an npz (zip) file")
+    with npz:
+        names = list(npz.files)
+        unknown = sorted(set(names) - _KNOWN)
+        if unknown:
+            raise _Invalid(f"unexpected entries {unknown} (not an {FORMAT} version {VERSION} file?)")
+        entries = {}
+        for name in names:
+            try:
+                value = npz[name]
+            except ValueError as err:
+                if "pickle" in str(err):
+                    raise _Invalid(f"entry '{name}' holds an object array (pickled data), "
+                                   "which is never loaded") from None
+                raise _Invalid(f"entry '{name}' cannot be read ({err})") from None
+            except (OSError, EOFError, zipfile.BadZipFile, KeyError) as err:
+                raise _Invalid(f"entry '{name}' cannot be read ({err})") from None
+            if not isinstance(value, np.ndarray):
+                raise _Invalid(f"entry '{name}' is not a .npy array")
+            entries[name] = value
+    return entries
+
+
+def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems | None, dict]:
+    """Validate the entries and build the model; raises _Invalid naming the problem."""
+    _check_header(entries)
+    missing = [name for name in _REQUIRED if name not in entries]
+    present = [name for name in _SYSTEM_KEYS if name in entries]
+    if present:
+        missing += [name for name in _SYSTEM_KEYS if name not in entries]
+    if missing:
+        raise _Invalid(f"missing entries: {', '.join(missing)}")
+
+    arrays = {name: _real_array(entries, name) for name in _HSMM_ARRAYS + (_SYSTEM_ARRAYS if present else ())}
+    _check_shapes(arrays)
+    for name, arr in arrays.items():
+        if not np.all(np.isfinite(arr)):
+            raise _Invalid(f"{name} contains NaN or inf")
+    dmax = _scalar(entries, "dmax", "iu", "an integer")
+    hyper = _load_hyperparameters(_string(entries, "hyperparameters"))
+    metadata = _loads(_string(entries, "metadata"), "metadata")
+
+    model_dmax = hyper.pop("dmax")
+    try:
+        hsmm = GaussianHSMM.from_params(*(arrays[name] for name in _HSMM_ARRAYS), dmax=int(dmax), **hyper)
+    except ValueError as err:
+        raise _Invalid(f"invalid HSMM parameters: {err}") from None
+    for name in _HSMM_ARRAYS:            # exact arrays, not from_params' renormalized copies
+        setattr(hsmm, name + "_", arrays[name].copy())
+    hsmm.dmax = model_dmax
+    if "mean_length" in entries:
+        mean_length = float(_scalar(entries, "mean_length", "fiu", "a number"))
+        if not (math.isfinite(mean_length) and mean_length >= 0):
+            raise _Invalid(f"mean_length must be a finite number >= 0, got {mean_length!r}")
+        hsmm.mean_length_ = mean_length
+
+    systems = _load_systems(entries, arrays) if present else None
+    return hsmm, systems, metadata
+
+
+def _check_header(entries) -> None:
+    if "format" in entries:
+        tag = _string(entries, "format")
+        if tag != FORMAT:
+            raise _Invalid(f"format tag is {tag!r}, expected {FORMAT!r}")
+    if "version" in entries:
+        version = _scalar(entries, "version", "iu", "an integer")
+        if version != VERSION:
+            raise _Invalid(f"unsupported format version {int(version)} (this hsmm_drake reads version {VERSION})")
+
+
+def _real_array(entries, name) -> np.ndarray:
+    arr = entries[name]
+    if arr.dtype.kind not in "fiu":
+        raise _Invalid(f"{name} has dtype {arr.dtype}, expected real numbers")
+    return arr.astype(np.float64, copy=False)
+
+
+def _scalar(entries, name, kinds: str, what: str):
+    arr = entries[name]
+    if arr.ndim != 0 or arr.dtype.kind not in kinds:
+        raise _Invalid(f"{name} must be {what}, got an array of dtype {arr.dtype} and shape {arr.shape}")
+    return arr[()]
+
+
+def _string(entries, name) -> str:
+    return str(_scalar(entries, name, "U", "a string"))
+
+
+def _check_shapes(arrays) -> None:
+    """K and D come from means; every other array must agree. All mismatches are listed."""
+    means = arrays["means"]
+    if means.ndim != 2 or means.shape[0] < 1 or means.shape[1] < 1:
+        raise _Invalid(f"means must have shape (K, D) with K, D >= 1, got {means.shape}")
+    k, d = means.shape
+    expected = {"startprob": (k,), "transmat": (k, k), "covars": (k, d, d), "duration_means": (k,),
+                "duration_vars": (k,), "systems_A": (k, d, d), "systems_b": (k, d),
+                "systems_A_init": (k, d, d), "systems_b_init": (k, d)}
+    bad = [f"{name} has shape {arrays[name].shape}, expected {shape}"
+           for name, shape in expected.items() if name in arrays and arrays[name].shape != shape]
+    if bad:
+        raise _Invalid(f"inconsistent shapes (means has shape {means.shape}: K={k} states, D={d} dimensions): "
+                       + "; ".join(bad))
+
+
+def _loads(text: str, what: str) -> dict:
+    def no_constant(name):
+        raise ValueError(f"{name} is not valid JSON")
+
+    try:
+        value = json.loads(text, parse_constant=no_constant)
+    except ValueError as err:
+        raise _Invalid(f"malformed {what} JSON ({err})") from None
+    if not isinstance(value, dict):
+        raise _Invalid(f"malformed {what} JSON: expected an object, got {type(value).__name__}")
+    return value
+
+
+def _load_hyperparameters(text: str) -> dict[str, Any]:
+    hyper = _loads(text, "hyperparameters")
+    missing = [name for name in _HYPERPARAMETERS if name not in hyper]
+    unknown = sorted(set(hyper) - set(_HYPERPARAMETERS))
+    if missing or unknown:
+        problems = ([f"missing {', '.join(missing)}"] if missing else []) + \
+                   ([f"unexpected {', '.join(unknown)}"] if unknown else [])
+        raise _Invalid(f"hyperparameters: {'; '.join(problems)}")
+
+    def number(name):
+        value = hyper[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _Invalid(f"hyperparameter {name} must be a number, got {value!r}")
+
+    def flag(name):
+        if not isinstance(hyper[name], bool):
+            raise _Invalid(f"hyperparameter {name} must be true or false, got {hyper[name]!r}")
+
+    try:
+        for name in ("reg", "min_duration_var", "tol"):
+            number(name)
+        flag("left_to_right")
+        flag("right_censored")
+        check_positive("reg", hyper["reg"], allow_zero=True)
+        check_positive("min_duration_var", hyper["min_duration_var"])
+        check_em_settings(hyper["n_iter"], hyper["tol"])
+        for name in ("params", "init_params"):
+            if not isinstance(hyper[name], str):
+                raise _Invalid(f"hyperparameter {name} must be a string, got {hyper[name]!r}")
+            check_params(name, hyper[name], GaussianHSMM._letters)
+        dmax = hyper["dmax"]
+        if dmax is not None and (isinstance(dmax, bool) or not isinstance(dmax, int) or dmax < 1):
+            raise _Invalid(f"hyperparameter dmax must be an integer >= 1 or null, got {dmax!r}")
+    except _Invalid:
+        raise
+    except ValueError as err:
+        raise _Invalid(f"invalid hyperparameter: {err}") from None
+    return hyper
+
+
+def _load_systems(entries, arrays) -> LinearSystems:
+    eps = float(_scalar(entries, "systems_eps", "fiu", "a number"))
+    try:
+        eps = _validate_eps(eps)
+    except ValueError as err:
+        raise _Invalid(f"systems_eps: {err}") from None
+    solver = _string(entries, "systems_solver")
+    A = arrays["systems_A"]
+    lam = _max_sym_eig(A)
+    bad = np.flatnonzero(lam > -eps * (1 - _EIG_TOL_REL))
+    if bad.size:
+        items = ", ".join(f"system {i}: {lam[i]:.6g}" for i in bad)
+        raise _Invalid(f"systems_A violate the stability margin max eig((A_i + A_i^T)/2) <= -eps = {-eps:.6g} "
+                       f"({items})")
+    return LinearSystems(A=A.copy(), b=arrays["systems_b"].copy(), A_init=arrays["systems_A_init"].copy(),
+                         b_init=arrays["systems_b_init"].copy(), eps=eps, solver=solver)

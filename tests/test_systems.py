@@ -1,0 +1,109 @@
+"""Drake systems of the 2-D experiment against their formulas."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from hsmm_drake.systems.bank import LinearSystemBank
+from hsmm_drake.systems.point_plant import KinematicPointPlant
+from hsmm_drake.systems.weighter import HsmmWeighter
+from hsmm_drake.weighting import MECHANISMS, make_weighting
+
+from helpers import left_right_hsmm
+
+
+def _options(name):
+    return {"w1": 0.5, "w2": 0.8} if name == "generalized" else {}
+
+
+def test_bank_output_is_the_blended_field():
+    rng = np.random.default_rng(0)
+    A, b = rng.normal(size=(4, 3, 3)), rng.normal(size=(4, 3))
+    bank = LinearSystemBank(A, b)
+    ctx = bank.CreateDefaultContext()
+    x, h = rng.normal(size=3), rng.dirichlet(np.ones(4))
+    bank.GetInputPort("position").FixValue(ctx, x)
+    bank.GetInputPort("weights").FixValue(ctx, h)
+    expected = sum(h[i] * (A[i] @ x + b[i]) for i in range(4))
+    np.testing.assert_allclose(bank.GetOutputPort("velocity_command").Eval(ctx), expected, atol=1e-12)
+    assert bank.HasDirectFeedthrough(0, 0) and bank.HasDirectFeedthrough(1, 0)
+
+
+def test_bank_rejects_mismatched_sizes():
+    with pytest.raises(ValueError, match="b must have shape \\(4, 3\\)"):
+        LinearSystemBank(np.zeros((4, 3, 3)), np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="A must have shape \\(K, D, D\\)"):
+        LinearSystemBank(np.zeros((4, 3, 2)), np.zeros((4, 3)))
+
+
+@pytest.mark.parametrize("name", MECHANISMS)
+def test_weighter_output_is_the_filter_step_and_updates_commit_it(name):
+    model = left_right_hsmm(K=3)
+    X = model.sample(random_state=0)[0][:20]
+    weighter = HsmmWeighter(make_weighting(name, model, **_options(name)), period=0.01)
+    assert weighter.get_input_port().size() == 2 and weighter.get_output_port().size() == 3
+    assert weighter.HasDirectFeedthrough(0, 0)
+    reference = make_weighting(name, model, **_options(name)).run(X)
+    sim = Simulator(weighter)
+    ctx = sim.get_mutable_context()
+    port = weighter.GetInputPort("position")
+    port.FixValue(ctx, X[0])
+    sim.Initialize()
+    for n, x in enumerate(X):
+        port.FixValue(ctx, x)
+        np.testing.assert_allclose(weighter.GetOutputPort("weights").Eval(ctx), reference[n], atol=1e-14)
+        sim.AdvanceTo((n + 1) * 0.01)           # the periodic update at n * 0.01 commits step n
+
+
+def test_weighter_rejects_positions_of_the_wrong_size():
+    weighter = HsmmWeighter(make_weighting("hsmm", left_right_hsmm()), period=0.01)
+    builder = DiagramBuilder()
+    builder.AddSystem(weighter)
+    from pydrake.systems.primitives import ConstantVectorSource
+    src = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
+    with pytest.raises(RuntimeError, match="[Mm]ismatched"):
+        builder.Connect(src.get_output_port(), weighter.get_input_port())
+    with pytest.raises(ValueError, match="period must be > 0"):
+        HsmmWeighter(make_weighting("gmm", left_right_hsmm()), period=0.0)
+
+
+def test_point_plant_integrates_and_holds():
+    plant = KinematicPointPlant([1.0, 2.0], dt=0.1, hold_intervals=[(3, 4)])
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    from pydrake.systems.primitives import ConstantVectorSource
+    src = builder.AddSystem(ConstantVectorSource(np.array([1.0, -1.0])))
+    builder.Connect(src.get_output_port(), plant.get_input_port())
+    log = LogVectorOutput(plant.get_output_port(), builder, 0.1)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.65)
+    X = log.FindLog(sim.get_context()).data().T
+    # steps 1, 2 move; 3, 4 are held; 5, 6 move
+    expected_x = 1.0 + 0.1 * np.array([0, 1, 2, 2, 2, 3, 4])
+    np.testing.assert_allclose(X[:, 0], expected_x, atol=1e-12)
+    assert not plant.HasDirectFeedthrough(0, 0)
+    with pytest.raises(ValueError, match="hold interval"):
+        KinematicPointPlant([0.0], 0.1, [(5, 2)])
+
+
+@pytest.mark.parametrize("name", ["hsmm", "gmm", "generalized"])
+def test_closed_loop_diagram_equals_a_plain_numpy_loop(name):
+    from hsmm_drake.scenes.s_shape import LearnedSkill, reproduce
+    from hsmm_drake.learning.stable_ds import LinearSystems
+    model = left_right_hsmm(K=3)
+    A = np.array([-2.0 * np.eye(2)] * 3)
+    b = -np.einsum("kij,kj->ki", A, model.means_)
+    systems = LinearSystems(A=A, b=b, A_init=A, b_init=b, eps=1e-3, solver="test")
+    skill = LearnedSkill([], 0.05, model, systems, np.vstack([model.means_[0] + 0.3] * 2), 0.0)
+    X, H = reproduce(skill, make_weighting(name, model, **_options(name)), 60, [(10, 20)])
+    w = make_weighting(name, model, **_options(name))
+    x = model.means_[0] + 0.3
+    for n in range(1, 61):
+        h = w.step(x)
+        np.testing.assert_array_equal(X[n - 1], x)
+        np.testing.assert_array_equal(H[n - 1], h)
+        if not 10 <= n <= 20:
+            x = x + 0.05 * (h @ (A @ x + b))
