@@ -92,23 +92,6 @@ def _log_gauss_loops(x, means, chol_inv, log_norm):
     return out
 
 
-def _hmm_step_loops(prior, log_b):
-    k = prior.shape[0]
-    u = np.empty(k)
-    m = -np.inf
-    for i in range(k):
-        u[i] = log_b[i] + math.log(prior[i]) if prior[i] > 0 else -np.inf
-        if u[i] > m:
-            m = u[i]
-    total = 0.0
-    for i in range(k):
-        u[i] = math.exp(u[i] - m)
-        total += u[i]
-    for i in range(k):
-        u[i] /= total
-    return u
-
-
 def _hmm_advance_loops(state, log_b, observe, startprob, transmat):
     k = startprob.shape[0]
     prior = np.empty(k)
@@ -205,7 +188,6 @@ def _hsmm_step_loops(pred, log_b, observe, transmat, pmf, ends_at):
 
 if HAVE_NUMBA:
     log_gauss = njit(cache=True)(_log_gauss_loops)
-    hmm_step = njit(cache=True)(_hmm_step_loops)
     hmm_advance = njit(cache=True)(_hmm_advance_loops)
     softmax = njit(cache=True)(_softmax_loops)
     _hsmm_step_compiled = njit(cache=True)(_hsmm_step_loops)
@@ -216,7 +198,7 @@ if HAVE_NUMBA:
             return _hsmm_step_compiled(pred, _NO_OBS, False, transmat, pmf, ends_at)
         return _hsmm_step_compiled(pred, log_b, True, transmat, pmf, ends_at)
 else:   # pragma: no cover
-    log_gauss, hmm_step, hsmm_step = log_gauss_numpy, hmm_step_numpy, hsmm_step_numpy
+    log_gauss, hsmm_step = log_gauss_numpy, hsmm_step_numpy
     hmm_advance, softmax = hmm_advance_numpy, softmax_numpy
 
 
