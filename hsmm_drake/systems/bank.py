@@ -26,7 +26,10 @@ class LinearSystemBank(LeafSystem):
         k, d = b.shape
         self._position = self.DeclareVectorInputPort("position", d)
         self._weights = self.DeclareVectorInputPort("weights", k)
-        self.DeclareVectorOutputPort("velocity_command", d, self._calc_velocity)
+        self.DeclareVectorOutputPort(
+            "velocity_command", d, self._calc_velocity,
+            prerequisites_of_calc={self.input_port_ticket(self._position.get_index()),
+                                   self.input_port_ticket(self._weights.get_index())})
 
     @classmethod
     def from_systems(cls, systems) -> "LinearSystemBank":

@@ -1,0 +1,90 @@
+"""Where the hsmm_drake robot and scene models live, a parser that finds them, frame lookup.
+
+The models are not Python data: they sit in the repository's top-level ``models/`` folder,
+beside its ``package.xml`` (package name ``hsmm_drake``), and are referred to by URLs such as
+``package://hsmm_drake/wam7/wam7.urdf``.
+
+Locating the folder: hsmm_drake is installed editable (``pip install -e .``), so the folder is
+found one level above the ``hsmm_drake/`` package directory. Set the environment variable
+``HSMM_DRAKE_MODELS`` to a folder holding the same ``package.xml`` to use another copy (for a
+non-editable install, for instance).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pydrake.multibody.parsing import PackageMap, Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
+
+PACKAGE_NAME = "hsmm_drake"
+"""The ``<name>`` in ``models/package.xml``, the prefix of every ``package://`` URL below."""
+
+WAM_URL = f"package://{PACKAGE_NAME}/wam7/wam7.urdf"
+"""The bare 7-DOF WAM (no hand); its tool flange frame is ``tool_plate``."""
+
+PUSHER_URL = f"package://{PACKAGE_NAME}/wam7/pusher.urdf"
+"""The pusher tool welded on the tool flange; its ball centre is the frame ``tip``."""
+
+TABLE_URL = f"package://{PACKAGE_NAME}/table/table.urdf"
+
+WAM_ON_TABLE_URL = f"package://{PACKAGE_NAME}/scenes/wam_on_table.dmd.yaml"
+"""Scene directives: table, WAM on its mount, pusher on the flange."""
+
+ENV_VAR = "HSMM_DRAKE_MODELS"
+
+
+def models_dir() -> Path:
+    """Returns the folder holding ``package.xml`` and the model files.
+
+    Raises:
+        FileNotFoundError: if the folder (or its ``package.xml``) does not exist.
+    """
+    override = os.environ.get(ENV_VAR)
+    folder = Path(override) if override else Path(__file__).resolve().parent.parent / "models"
+    if not (folder / "package.xml").is_file():
+        raise FileNotFoundError(
+            f"hsmm_drake models not found: {folder / 'package.xml'} does not exist "
+            f"(install hsmm_drake editable or set {ENV_VAR})"
+        )
+    return folder
+
+
+def add_package(package_map: PackageMap) -> PackageMap:
+    """Registers the ``hsmm_drake`` package in ``package_map`` (idempotent) and returns it."""
+    if not package_map.Contains(PACKAGE_NAME):
+        package_map.AddPackageXml(str(models_dir() / "package.xml"))
+    return package_map
+
+
+def make_parser(plant, scene_graph=None) -> Parser:
+    """Returns a ``Parser`` for ``plant`` that resolves ``package://hsmm_drake/...`` URLs."""
+    parser = Parser(plant) if scene_graph is None else Parser(plant, scene_graph)
+    add_package(parser.package_map())
+    return parser
+
+
+def resolve_url(url: str) -> str:
+    """Returns the file path of a ``package://`` URL (or of a plain path, unchanged)."""
+    if not url.startswith("package://"):
+        return url
+    package_map = add_package(PackageMap())
+    package, _, relative = url[len("package://"):].partition("/")
+    if not package_map.Contains(package):
+        raise ValueError(f"unknown package {package!r} in model URL {url!r}")
+    return str(Path(package_map.GetPath(package)) / relative)
+
+
+def find_frame(plant: MultibodyPlant, scoped_name: str) -> Frame:
+    """The frame ``model::frame`` (or a unique ``frame``) of ``plant``, else ValueError."""
+    model, sep, name = scoped_name.rpartition("::")
+    try:
+        if sep:
+            if not plant.HasModelInstanceNamed(model):
+                raise ValueError(f"no model instance {model!r} (frame {scoped_name!r})")
+            return plant.GetFrameByName(name, plant.GetModelInstanceByName(model))
+        return plant.GetFrameByName(name)
+    except RuntimeError as err:
+        raise ValueError(f"frame {scoped_name!r} not found: {err}") from None

@@ -1,0 +1,359 @@
+"""Gravity-compensated, actively compliant Cartesian velocity tracking for the WAM.
+
+Section IV of Calinon et al. (IROS 2011): the arm is gravity compensated and tracks the desired
+Cartesian path with a force command F = m * xdd_d, where m is a virtual mass and the desired
+acceleration xdd_d comes from numerical differentiation of the desired velocity. Low gains keep
+the robot compliant, so that a person can stop it by holding its end effector.
+
+The control law, evaluated in the periodic update of every control period h (u = desired
+velocity, J = [J_w; J_v] the 6 x n spatial Jacobian of the end-effector point E, M the mass
+matrix incl. rotor inertia):
+
+    a_n    = (u_n - u_{n-1}) / h                      numerical derivative (paper)
+    a_f    = a_f,prev + beta * (a_n - a_f,prev)       first-order low pass, beta = h / (tau + h)
+    xdd_d  = clip(a_f, a_max) + k_v * (u - J_v v)     plus low-gain velocity feedback
+    F      = clip(m * xdd_d, F_max)                   Cartesian force command (paper)
+    T      = k_R * e_R - d_R * (J_w v)                soft orientation hold,
+                                                      e_R = vee(skew(R_d R^T))
+    tau_0  = k_q * (q_0 - q) - d_q * v                posture, projected into the null space:
+    N^T    = I - J^T (Lambda J M^-1),  Lambda = (J M^-1 J^T)^-1   (dynamically consistent)
+    tau    = -tau_g(q) + C(q, v) v + J^T [T; F] + N^T tau_0 - d_j * v,
+    tau    = clip(tau, -tau_max, tau_max)             effort limits of the plant's actuators
+
+With zero gains (``CompliantControllerConfig.gravity_compensation_only()``) the output is the
+gravity compensation alone: the arm floats and can be guided by hand (kinesthetic teaching).
+
+Timing. The torque is computed in the periodic update, stored in discrete state together with
+u_n and a_f, and held until the next update (a sampled controller, as on the real robot): the
+numerical derivative and the torque then always see the same state and command. This matters
+with Drake's MultibodyPlant (1.51), whose step is an unrestricted update: it runs before the
+discrete updates of the same instant, so the update at t_n already reads the plant state of
+t_n + h and the torque it stores is the one the next plant step uses, without delay.
+"""
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.linalg import lapack
+from pydrake.common.value import AbstractValue
+from pydrake.math import RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from hsmm_drake.models import find_frame
+
+
+@dataclass
+class CompliantControllerConfig:
+    """Gains of :class:`CartesianCompliantController` (SI units; loadable from YAML)."""
+
+    virtual_mass: float = 3.0
+    """m in F = m * xdd_d (kg)."""
+    velocity_gain: float = 25.0
+    """k_v (1/s): low-gain feedback on the Cartesian velocity error; m * k_v is the damping."""
+    acceleration_filter_time: float = 0.02
+    """tau (s) of the low pass on the numerical derivative; 0 disables the filter."""
+    max_acceleration: float = 4.0
+    """Bound (m/s^2) on the norm of the differentiated feed-forward acceleration."""
+    max_force: float = 25.0
+    """Bound (N) on the norm of F, so that a hand pushing with more than this stops the arm."""
+    orientation_stiffness: float = 6.0
+    """k_R (N m / rad) of the soft orientation hold."""
+    orientation_damping: float = 0.15
+    """d_R (N m s / rad)."""
+    posture_stiffness: float = 2.0
+    """k_q (N m / rad) of the null-space posture term."""
+    posture_damping: float = 1.0
+    """d_q (N m s / rad) of the null-space posture term."""
+    joint_damping: list[float] = field(
+        default_factory=lambda: [0.2, 0.2, 0.1, 0.1, 0.02, 0.02, 0.002])
+    """d_j (N m s / rad), one per joint, on top of the physical joint friction."""
+    compensate_gravity: bool = True
+    """Add -tau_g(q) (switch off only to show what the compensation does)."""
+    compensate_coriolis: bool = True
+    """Add the bias term C(q, v) v (inverse dynamics at zero acceleration)."""
+    desired_orientation_rpy: list[float] = field(default_factory=list)
+    """R_d as roll-pitch-yaw (rad) in world; empty: the orientation at initialization."""
+    nominal_posture: list[float] = field(default_factory=list)
+    """q_0 (rad); empty: the arm's configuration at initialization."""
+
+    @classmethod
+    def gravity_compensation_only(cls) -> "CompliantControllerConfig":
+        """The controller 'off': only -tau_g is applied (kinesthetic teaching)."""
+        return cls(virtual_mass=0.0, velocity_gain=0.0, orientation_stiffness=0.0,
+                   orientation_damping=0.0, posture_stiffness=0.0, posture_damping=0.0,
+                   joint_damping=[], compensate_coriolis=False)
+
+    def with_changes(self, **changes) -> "CompliantControllerConfig":
+        """A copy with some fields replaced."""
+        return replace(self, **changes)
+
+
+# Flat indices of S[2,1], S[0,2], S[1,0] and of S[1,2], S[2,0], S[0,1] in a row-major 3 x 3.
+_VEE_PLUS = np.array([7, 2, 3])
+_VEE_MINUS = np.array([5, 6, 1])
+
+
+class _Kinematics:
+    """Everything the torque and the measurements need from one arm state (a cache value)."""
+
+    __slots__ = ("q", "v", "p", "R", "J", "ee_velocity", "ee_angular_velocity",
+                 "tau_feedforward", "M_chol", "Lambda_inv_chol")
+
+
+class CartesianCompliantController(LeafSystem):
+    """Gravity compensation plus compliant tracking of a desired end-effector velocity.
+
+    The control law is written out in the module docstring.
+
+    Input ports:
+        state (nq + nv): the arm's measured positions and velocities.
+        velocity_command (3): desired end-effector velocity in world (the bank's output).
+    Output ports:
+        torque (nu): joint torques for the plant's actuation input, saturated at the effort
+            limits; a state output (no direct feedthrough), set by the periodic update.
+        measured_position (3): end-effector point in world; depends on ``state`` only.
+        measured_velocity (3): its velocity in world; depends on ``state`` only.
+    Discrete state (group index: content):
+        0: [u_n, a_f,n], the last command and filtered derivative;
+        1: R_d (row-major 3 x 3), the orientation target (set at initialization);
+        2: q_0, the posture target (set at initialization);
+        3: tau, the torque held until the next update.
+    Both events (initialization, periodic) compute the torque; :meth:`calc_torque` returns
+    what an update at the context's inputs would store.
+
+    Args:
+        controller_plant: a finalized arm-only plant (nq = nv = nu, base welded where it is in
+            the scene), used for gravity, mass matrix, bias term and kinematics.
+        end_effector_frame: scoped name of the end-effector frame in ``controller_plant``
+            (e.g. ``"pusher::tip"``), or the frame itself.
+        config: gains.
+        control_period: h (s), the period of the discrete update and of the differentiation.
+    """
+
+    def __init__(self, controller_plant: MultibodyPlant, end_effector_frame: str | Frame,
+                 config: CompliantControllerConfig | None = None, control_period: float = 0.002):
+        super().__init__()
+        self._config = config = config or CompliantControllerConfig()
+        self._check_plant(controller_plant)
+        if not control_period > 0:
+            raise ValueError(f"control_period must be positive, got {control_period}")
+        self._plant = controller_plant
+        self._plant_context = controller_plant.CreateDefaultContext()
+        self._frame = (end_effector_frame if isinstance(end_effector_frame, Frame)
+                       else find_frame(controller_plant, end_effector_frame))
+        self._world = controller_plant.world_frame()
+        self._origin = np.zeros(3)
+        self._h = float(control_period)
+        self._inv_h = 1.0 / self._h
+        n = self._n = controller_plant.num_velocities()
+        self._set_gains(config, n)
+        self._effort = controller_plant.GetEffortUpperLimits()
+        self._minus_effort = -self._effort
+        if not np.all(np.isfinite(self._effort)):
+            raise ValueError("controller_plant must give every actuator a finite effort limit")
+
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._command_port = self.DeclareVectorInputPort("velocity_command", 3)
+        self._command_memory = self.DeclareDiscreteState(6)
+        self._orientation_target = self.DeclareDiscreteState(np.eye(3).ravel())
+        self._posture_target = self.DeclareDiscreteState(
+            self._q0 if self._q0 is not None else controller_plant.GetDefaultPositions())
+        self._torque_state = self.DeclareDiscreteState(controller_plant.num_actuators())
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
+
+        state_ticket = {self.input_port_ticket(self._state_port.get_index())}
+        self._kinematics = self.DeclareCacheEntry(
+            "kinematics", ValueProducer(allocate=AbstractValue.Make(_Kinematics()).Clone,
+                                        calc=self._calc_kinematics),
+            prerequisites_of_calc=state_ticket)
+        self._torque_port = self.DeclareStateOutputPort("torque", self._torque_state)
+        self._position_port = self.DeclareVectorOutputPort(
+            "measured_position", 3, self._calc_measured_position,
+            prerequisites_of_calc=state_ticket)
+        self._velocity_port = self.DeclareVectorOutputPort(
+            "measured_velocity", 3, self._calc_measured_velocity,
+            prerequisites_of_calc=state_ticket)
+
+    # ------------------------------------------------------------------ setup
+
+    @staticmethod
+    def _check_plant(plant: MultibodyPlant) -> None:
+        if not plant.is_finalized():
+            raise ValueError("controller_plant must be finalized")
+        nq, nv, nu = plant.num_positions(), plant.num_velocities(), plant.num_actuators()
+        if not (nq == nv == nu and nv > 0):
+            raise ValueError(
+                f"controller_plant must be a fully actuated arm (nq = nv = nu), got "
+                f"nq={nq}, nv={nv}, nu={nu}")
+
+    def _set_gains(self, c: CompliantControllerConfig, n: int) -> None:
+        if min(c.virtual_mass, c.velocity_gain, c.max_acceleration, c.max_force) < 0:
+            raise ValueError(
+                "virtual_mass, velocity_gain, max_acceleration and max_force must be >= 0")
+        if c.acceleration_filter_time < 0:
+            raise ValueError("acceleration_filter_time must be >= 0")
+        self._beta = self._h / (c.acceleration_filter_time + self._h)
+        self._damping = np.zeros(n)
+        if c.joint_damping:
+            if len(c.joint_damping) != n:
+                raise ValueError(f"joint_damping needs {n} values, got {len(c.joint_damping)}")
+            self._damping = np.asarray(c.joint_damping, dtype=float)
+        self._q0 = None
+        if c.nominal_posture:
+            if len(c.nominal_posture) != n:
+                raise ValueError(f"nominal_posture needs {n} values, got {len(c.nominal_posture)}")
+            self._q0 = np.asarray(c.nominal_posture, dtype=float)
+        self._R_d = None
+        if c.desired_orientation_rpy:
+            if len(c.desired_orientation_rpy) != 3:
+                raise ValueError("desired_orientation_rpy needs 3 values (roll, pitch, yaw)")
+            self._R_d = RollPitchYaw(c.desired_orientation_rpy).ToRotationMatrix().matrix()
+        self._use_null_space = c.posture_stiffness > 0 or c.posture_damping > 0
+        self._use_orientation = c.orientation_stiffness > 0 or c.orientation_damping > 0
+        self._use_translation = c.virtual_mass > 0
+
+    # --------------------------------------------------------------- ports
+
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_velocity_command_input_port(self):
+        return self._command_port
+
+    def get_torque_output_port(self):
+        return self._torque_port
+
+    def get_measured_position_output_port(self):
+        return self._position_port
+
+    def get_measured_velocity_output_port(self):
+        return self._velocity_port
+
+    @property
+    def config(self) -> CompliantControllerConfig:
+        return self._config
+
+    @property
+    def control_period(self) -> float:
+        return self._h
+
+    @property
+    def end_effector_frame(self) -> Frame:
+        return self._frame
+
+    # ------------------------------------------------------------ callbacks
+
+    def _calc_kinematics(self, context, abstract_value) -> None:
+        """All the state-only quantities, computed once per state on the private context."""
+        x = self._state_port.Eval(context)
+        n, c = self._n, self._config
+        plant, pc = self._plant, self._plant_context
+        plant.SetPositionsAndVelocities(pc, x)
+        kin = _Kinematics()
+        kin.q, kin.v = x[:n], x[n:]
+        X_WE = self._frame.CalcPoseInWorld(pc)
+        kin.p = X_WE.translation()
+        kin.R = X_WE.rotation().matrix()
+        kin.J = plant.CalcJacobianSpatialVelocity(
+            pc, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world)
+        V = kin.J @ kin.v
+        kin.ee_angular_velocity, kin.ee_velocity = V[:3], V[3:]
+        tau = -plant.CalcGravityGeneralizedForces(pc) if c.compensate_gravity else np.zeros(n)
+        if c.compensate_coriolis:
+            tau += plant.CalcBiasTerm(pc)
+        tau -= self._damping * kin.v
+        kin.tau_feedforward = tau
+        if self._use_null_space:
+            self._factor_for_null_space(kin)
+        abstract_value.set_value(kin)
+
+    def _calc_measured_position(self, context, output) -> None:
+        output.SetFromVector(self._kinematics.Eval(context).p)
+
+    def _calc_measured_velocity(self, context, output) -> None:
+        output.SetFromVector(self._kinematics.Eval(context).ee_velocity)
+
+    def _differentiate(self, u, memory):
+        """(a_f, a_ff): the filtered numerical derivative of u and its clipped value."""
+        a_prev = memory[3:]
+        a_f = a_prev + self._beta * ((u - memory[:3]) * self._inv_h - a_prev)
+        norm = math.sqrt(a_f.dot(a_f))
+        a_max = self._config.max_acceleration
+        return a_f, (a_f if norm <= a_max else a_f * (a_max / norm))
+
+    def _initialize(self, context, discrete_state) -> None:
+        """Latch the targets, start the derivative at zero, compute the first torque."""
+        kin = self._kinematics.Eval(context)
+        u = self._command_port.Eval(context)
+        R_d = kin.R if self._R_d is None else self._R_d
+        q0 = kin.q if self._q0 is None else self._q0
+        discrete_state.set_value(self._command_memory, np.concatenate((u, np.zeros(3))))
+        discrete_state.set_value(self._orientation_target, R_d.ravel())
+        discrete_state.set_value(self._posture_target, q0)
+        discrete_state.set_value(self._torque_state,
+                                 self._torque(kin, u, np.zeros(3), R_d, q0))
+
+    def _update(self, context, discrete_state) -> None:
+        """Remember u_n and a_f,n; store the torque for the coming period."""
+        u = self._command_port.Eval(context)
+        a_f, a_ff = self._differentiate(
+            u, context.get_discrete_state(self._command_memory).get_value())
+        discrete_state.set_value(self._command_memory, np.concatenate((u, a_f)))
+        discrete_state.set_value(self._torque_state, self._torque(
+            self._kinematics.Eval(context), u, a_ff,
+            context.get_discrete_state(self._orientation_target).get_value(),
+            context.get_discrete_state(self._posture_target).get_value()))
+
+    def calc_torque(self, context) -> np.ndarray:
+        """The torque an update at this context's state, inputs and memory would store."""
+        u = self._command_port.Eval(context)
+        _, a_ff = self._differentiate(
+            u, context.get_discrete_state(self._command_memory).get_value())
+        return self._torque(self._kinematics.Eval(context), u, a_ff,
+                            context.get_discrete_state(self._orientation_target).get_value(),
+                            context.get_discrete_state(self._posture_target).get_value())
+
+    def _torque(self, kin: _Kinematics, u, a_ff, R_d, q0) -> np.ndarray:
+        """The control law of the module docstring, saturated at the effort limits."""
+        c = self._config
+        tau = kin.tau_feedforward
+        if self._use_translation or self._use_orientation:
+            wrench = np.zeros(6)  # [torque; force] in world, like the rows of J
+            if self._use_translation:
+                force = c.virtual_mass * (a_ff + c.velocity_gain * (u - kin.ee_velocity))
+                norm = math.sqrt(force.dot(force))
+                wrench[3:] = force if norm <= c.max_force else force * (c.max_force / norm)
+            if self._use_orientation:
+                S = (R_d.reshape(3, 3) @ kin.R.T).ravel()
+                e_R = 0.5 * (S[_VEE_PLUS] - S[_VEE_MINUS])  # vee(skew(R_d R^T))
+                wrench[:3] = (c.orientation_stiffness * e_R
+                              - c.orientation_damping * kin.ee_angular_velocity)
+            tau = tau + kin.J.T @ wrench
+        if self._use_null_space:
+            tau0 = c.posture_stiffness * (q0 - kin.q) - c.posture_damping * kin.v
+            tau = tau + self._project_to_null_space(kin, tau0)
+        return np.minimum(np.maximum(tau, self._minus_effort), self._effort)
+
+    def _factor_for_null_space(self, kin: _Kinematics) -> None:
+        """Cholesky factors of M and of Lambda^-1 = J M^-1 J^T (LAPACK: small and fast)."""
+        M_chol, info = lapack.dpotrf(self._plant.CalcMassMatrix(self._plant_context))
+        if info != 0:
+            raise RuntimeError(f"mass matrix is not positive definite (dpotrf info={info})")
+        M_inv_JT, _ = lapack.dpotrs(M_chol, kin.J.T)
+        Lambda_inv = kin.J @ M_inv_JT
+        Lambda_inv[np.diag_indices(6)] += 1e-6  # damps the inverse near singularities
+        kin.M_chol = M_chol
+        kin.Lambda_inv_chol, info = lapack.dpotrf(Lambda_inv)
+        if info != 0:
+            raise RuntimeError(f"J M^-1 J^T is singular (dpotrf info={info})")
+
+    @staticmethod
+    def _project_to_null_space(kin: _Kinematics, tau0):
+        """N^T tau0 = tau0 - J^T Lambda J M^-1 tau0: the part that does not accelerate E."""
+        M_inv_tau0, _ = lapack.dpotrs(kin.M_chol, tau0)
+        y, _ = lapack.dpotrs(kin.Lambda_inv_chol, kin.J @ M_inv_tau0)
+        return tau0 - kin.J.T @ y

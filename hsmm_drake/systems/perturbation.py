@@ -1,0 +1,219 @@
+"""External forces on the end effector: a person holding it, or pushing it.
+
+The forces reach the plant through its applied-spatial-force input only; neither the controller
+nor the weighter sees them, exactly as in the paper, where the user "temporarily holds the
+end-effector of the robot" and the robot does not detect the perturbation.
+
+- ``hold`` on [start, start + duration): the hand grabs the end-effector point E where it is at
+  ``start`` (the anchor p_a, kept in discrete state) and holds it with a stiff spring-damper,
+  F = k (p_a - p_E) - c v_E.
+- ``push`` on [start, start + duration): a constant force F = magnitude * direction / |direction|.
+
+Forces of simultaneous perturbations add up.
+"""
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from hsmm_drake.models import find_frame
+
+KINDS = ("hold", "push")
+
+
+@dataclass
+class PerturbationConfig:
+    """One perturbation of the end effector (SI units; loadable from YAML)."""
+
+    kind: str = "hold"
+    """"hold" (a hand anchors the end effector) or "push" (a constant force)."""
+    start: float = 0.0
+    """Time (s) the perturbation begins."""
+    duration: float = 1.0
+    """How long (s) it lasts."""
+    stiffness: float = 5000.0
+    """hold: spring constant k (N/m) of the hand."""
+    damping: float = 40.0
+    """hold: damping c (N s/m) of the hand."""
+    direction: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
+    """push: direction of the force in world (normalized internally)."""
+    magnitude: float = 0.0
+    """push: force magnitude (N)."""
+
+    @property
+    def end(self) -> float:
+        return self.start + self.duration
+
+
+def validate_perturbations(perturbations: Sequence[PerturbationConfig]) -> None:
+    """Raises ValueError naming the first bad perturbation (kind, interval, gains, overlap)."""
+    holds = []
+    for i, p in enumerate(perturbations):
+        name = f"perturbation {i} ({p.kind!r})"
+        if p.kind not in KINDS:
+            raise ValueError(f"{name}: unknown kind, expected one of {KINDS}")
+        if not (np.isfinite(p.start) and p.start >= 0):
+            raise ValueError(f"{name}: start must be a finite time >= 0, got {p.start}")
+        if not (np.isfinite(p.duration) and p.duration > 0):
+            raise ValueError(f"{name}: duration must be finite and > 0, got {p.duration}")
+        if p.kind == "hold":
+            if not (p.stiffness > 0 and p.damping >= 0):
+                raise ValueError(f"{name}: needs stiffness > 0 and damping >= 0")
+            holds.append((p.start, p.end, i))
+        else:
+            d = np.asarray(p.direction, dtype=float)
+            if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-12:
+                raise ValueError(f"{name}: direction must be a nonzero 3-vector, got {p.direction}")
+            if not (np.isfinite(p.magnitude) and p.magnitude >= 0):
+                raise ValueError(f"{name}: magnitude must be finite and >= 0, got {p.magnitude}")
+    holds.sort()
+    for (s0, e0, i0), (s1, _, i1) in zip(holds, holds[1:]):
+        if s1 < e0:
+            raise ValueError(f"hold intervals of perturbations {i0} and {i1} overlap")
+
+
+class PerturbationForceSource(LeafSystem):
+    """Emits the perturbation force on the end-effector body of the scene plant.
+
+    Input ports:
+        body_poses: the plant's ``get_body_poses_output_port()``.
+        body_spatial_velocities: the plant's ``get_body_spatial_velocities_output_port()``.
+    Output ports:
+        spatial_forces: ``list[ExternallyAppliedSpatialForce]`` for the plant's applied spatial
+            force input (empty when no perturbation is active).
+        force (3): the total force on the end effector, in world (for logging).
+    State: one anchor per hold, latched at the first update at or after its start.
+
+    Args:
+        plant: the finalized scene plant.
+        end_effector_frame: scoped name (``"pusher::tip"``) or frame; the force acts at its
+            origin.
+        perturbations: the schedule, validated by :func:`validate_perturbations`.
+        period: (s) of the update that latches the hold anchors (the control period).
+    """
+
+    def __init__(self, plant: MultibodyPlant, end_effector_frame: str | Frame,
+                 perturbations: Sequence[PerturbationConfig] = (), period: float = 0.002):
+        super().__init__()
+        validate_perturbations(perturbations)
+        if not period > 0:
+            raise ValueError(f"period must be positive, got {period}")
+        frame = (end_effector_frame if isinstance(end_effector_frame, Frame)
+                 else find_frame(plant, end_effector_frame))
+        body = frame.body()
+        self._body = body.index()
+        self._body_index = int(body.index())
+        self._p_BE = frame.GetFixedPoseInBodyFrame().translation().copy()
+        self._holds = [p for p in perturbations if p.kind == "hold"]
+        self._hold_table = np.array([[p.start, p.end, p.stiffness, p.damping]
+                                     for p in self._holds]).reshape(-1, 4)
+        pushes = [p for p in perturbations if p.kind == "push"]
+        self._push_times = np.array([[p.start, p.end] for p in pushes]).reshape(-1, 2)
+        self._push_forces = np.array(
+            [p.magnitude * np.asarray(p.direction, float) / np.linalg.norm(p.direction)
+             for p in pushes]).reshape(-1, 3)
+        self._period = float(period)
+
+        self._poses_port = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make(plant.get_body_poses_output_port().Allocate()
+                                             .get_value()))
+        self._velocities_port = self.DeclareAbstractInputPort(
+            "body_spatial_velocities",
+            AbstractValue.Make(plant.get_body_spatial_velocities_output_port().Allocate()
+                               .get_value()))
+        n_holds = len(self._holds)
+        self._anchors = self.DeclareDiscreteState(max(3 * n_holds, 1))
+        self._latched = self.DeclareDiscreteState(max(n_holds, 1))
+        if n_holds:
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._latch_anchors)
+        self._force = self.DeclareCacheEntry(
+            "force", ValueProducer(allocate=AbstractValue.Make(np.zeros(3)).Clone,
+                                   calc=self._calc_force),
+            prerequisites_of_calc={self.time_ticket(), self.xd_ticket(),
+                                   self.input_port_ticket(self._poses_port.get_index()),
+                                   self.input_port_ticket(self._velocities_port.get_index())})
+        self._forces_port = self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_spatial_forces, prerequisites_of_calc={self._force.ticket()})
+        self._force_port = self.DeclareVectorOutputPort(
+            "force", 3, self._calc_force_output, prerequisites_of_calc={self._force.ticket()})
+
+    def get_body_poses_input_port(self):
+        return self._poses_port
+
+    def get_body_spatial_velocities_input_port(self):
+        return self._velocities_port
+
+    def get_spatial_forces_output_port(self):
+        return self._forces_port
+
+    def get_force_output_port(self):
+        return self._force_port
+
+    # ------------------------------------------------------------ helpers
+
+    def _point_position(self, context):
+        X_WB = self._poses_port.Eval(context)[self._body_index]
+        return X_WB.multiply(self._p_BE)
+
+    def _point_velocity(self, context):
+        X_WB = self._poses_port.Eval(context)[self._body_index]
+        V_WB = self._velocities_port.Eval(context)[self._body_index]
+        r = X_WB.rotation().multiply(self._p_BE)
+        return V_WB.translational() + np.cross(V_WB.rotational(), r)
+
+    def _active_hold(self, t):
+        for i, (start, end, _, _) in enumerate(self._hold_table):
+            if start <= t < end:
+                return i
+        return None
+
+    # ------------------------------------------------------------ callbacks
+
+    def _latch_anchors(self, context, discrete_state):
+        i = self._active_hold(context.get_time())
+        if i is None or context.get_discrete_state(self._latched).get_value()[i]:
+            return
+        anchors = context.get_discrete_state(self._anchors).get_value().copy()
+        anchors[3 * i:3 * i + 3] = self._point_position(context)
+        latched = context.get_discrete_state(self._latched).get_value().copy()
+        latched[i] = 1.0
+        discrete_state.set_value(self._anchors, anchors)
+        discrete_state.set_value(self._latched, latched)
+
+    def _calc_force(self, context, abstract_value):
+        t = context.get_time()
+        F = np.zeros(3)
+        for (start, end), f in zip(self._push_times, self._push_forces):
+            if start <= t < end:
+                F += f
+        i = self._active_hold(t)
+        if i is not None:
+            _, _, k, c = self._hold_table[i]
+            p = self._point_position(context)
+            if context.get_discrete_state(self._latched).get_value()[i]:
+                anchor = context.get_discrete_state(self._anchors).get_value()[3 * i:3 * i + 3]
+            else:  # the update that latches the anchor runs at this very instant
+                anchor = p
+            F += k * (anchor - p) - c * self._point_velocity(context)
+        abstract_value.set_value(F)
+
+    def _calc_spatial_forces(self, context, output):
+        F = self._force.Eval(context)
+        if not F.any():
+            output.set_value([])
+            return
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._body
+        applied.p_BoBq_B = self._p_BE
+        applied.F_Bq_W = SpatialForce(np.zeros(3), F)
+        output.set_value([applied])
+
+    def _calc_force_output(self, context, output):
+        output.SetFromVector(self._force.Eval(context))
