@@ -24,10 +24,10 @@ from hsmm_drake.systems.button_monitor import (BUTTON_JOINTS, BUTTON_MODELS,
 MELODY_URL = f"package://{models.PACKAGE_NAME}/scenes/melody_buttons.dmd.yaml"
 BUTTON_DIR = Path(models.models_dir()) / "buttons"
 TRAVEL = 0.02
-STIFFNESS = 500.0
-SPRING_REFERENCE = 0.004
-DAMPING = 8.0
-CAP_MASS = 0.1
+STIFFNESS = 100.0
+SPRING_REFERENCE = 0.006
+DAMPING = 2.0
+CAP_MASS = 0.03
 G = 9.81
 TABLE_TOP = 0.75
 
@@ -151,11 +151,11 @@ def test_ten_newtons_press_a_cap_and_it_returns_when_released():
     force_port.FixValue(plant_context, cap_force(plant, "button_red", 0.0))
     simulator.AdvanceTo(0.3)
     assert abs(joint.get_translation(plant_context)) < 1e-4  # preloaded against the top stop
-    force_port.FixValue(plant_context, cap_force(plant, "button_red", 10.0))
+    force_port.FixValue(plant_context, cap_force(plant, "button_red", 2.0))
     simulator.AdvanceTo(0.8)
     depth = joint.get_translation(plant_context)
     assert depth < -DEFAULT_PRESS_DEPTH
-    assert depth == pytest.approx(static_depth(10.0), abs=5e-4)
+    assert depth == pytest.approx(static_depth(2.0), abs=5e-4)
     np.testing.assert_array_equal(monitor.pressed(root), [0, 1, 0])
     force_port.FixValue(plant_context, cap_force(plant, "button_red", 0.0))
     simulator.AdvanceTo(1.3)
@@ -172,8 +172,8 @@ def test_ten_newtons_press_a_cap_and_it_returns_when_released():
     assert all(abs(j.get_translation(plant_context)) < 1e-4 for j in others)
 
 
-@pytest.mark.parametrize("force, pressed", [(5.0, False), (7.0, True), (15.0, True)])
-def test_press_threshold_lies_between_five_and_seven_newtons(force, pressed):
+@pytest.mark.parametrize("force, pressed", [(0.9, False), (1.6, True), (4.0, True)])
+def test_press_threshold_lies_between_one_and_two_newtons(force, pressed):
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.002)
     add_table_and_buttons(plant)
@@ -188,7 +188,7 @@ def test_press_threshold_lies_between_five_and_seven_newtons(force, pressed):
     simulator.AdvanceTo(0.5)
     depth = plant.GetJointByName("press", plant.GetModelInstanceByName("button_blue")) \
         .get_translation(plant_context)
-    # Static balance, or the lower stop once the force exceeds about 11 N.
+    # Static balance, or the lower stop once the force exceeds about 2.3 N.
     assert depth == pytest.approx(max(static_depth(force), -TRAVEL), abs=5e-4)
     assert [name for _, name in monitor.press_events(root)] == (["button_blue"] if pressed else [])
 

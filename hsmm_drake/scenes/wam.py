@@ -105,6 +105,8 @@ class WamDiagram:
     force_log: VectorLogSink | None = None
     visualizer: MeshcatVisualizer | None = None
     meshcat: Meshcat | None = None
+    weights_log: VectorLogSink | None = None
+    monitors: dict = field(default_factory=dict)
 
     def simulate(self, duration: float, simulator: Simulator | None = None) -> Simulator:
         """Runs from t = 0 (or continues ``simulator``) for ``duration`` seconds; records the
@@ -217,7 +219,8 @@ def _check_scenario(scenario: WamScenario) -> None:
 def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory | None = None,
                       weighter: SystemOrFactory | None = None,
                       bank: SystemOrFactory | None = None, hand: SystemOrFactory | None = None,
-                      meshcat: Meshcat | None = None, log_details: bool = False) -> WamDiagram:
+                      meshcat: Meshcat | None = None, log_details: bool = False,
+                      add_monitors: Callable | None = None) -> WamDiagram:
     """Builds the WAM diagram of ``scenario``.
 
     Args:
@@ -231,6 +234,9 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
         meshcat: adds a ``MeshcatVisualizer`` (illustration role) publishing at
             ``scenario.visualization_period``.
         log_details: also log torques, arm state and the perturbation force.
+        add_monitors: ``f(builder, plant) -> dict[str, System]`` that adds task monitors (e.g. a
+            ButtonMonitor on the plant's state) before the diagram is built; the dict is kept in
+            ``WamDiagram.monitors``. With a weighter, its weights are logged in ``weights_log``.
     The velocity systems may also be given as factories (callables without arguments).
     """
     _check_scenario(scenario)
@@ -320,6 +326,9 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
         logs["state_log"] = LogVectorOutput(plant.get_state_output_port(arm), builder, h)
         if perturbation is not None:
             logs["force_log"] = LogVectorOutput(perturbation.get_force_output_port(), builder, h)
+    if weighter is not None:
+        logs["weights_log"] = LogVectorOutput(result["weighter"].GetOutputPort("weights"), builder, h)
+    monitors = add_monitors(builder, plant) if add_monitors is not None else {}
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(
@@ -335,4 +344,4 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
                       controller_plant=controller_plant, controller=controller,
                       position_log=position_log, scenario=scenario, perturbation=perturbation,
                       hand=hand_system, visualizer=visualizer, meshcat=meshcat,
-                      **result, **logs)
+                      monitors=monitors, **result, **logs)

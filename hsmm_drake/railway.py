@@ -1,0 +1,644 @@
+"""The model railway of section IV: one track definition, its URDF and its centreline.
+
+The second WAM task of the paper is to guide a model train along its track and over a bridge;
+when the arm cuts a corner the train leaves the rails. This module holds the track as data
+(:class:`TrackSpec`: a plan view made of straight pieces and circular arcs, plus a bridge
+profile along one straight piece), writes the Drake URDF of the track and train from it
+(:func:`track_urdf`, :func:`write_track_urdf`) and evaluates the same centreline in Python
+(:class:`RailwayTrack`), so the monitor and the experiments measure deviations against exactly
+the curve the simulated train runs on. ``models/railway/track.urdf`` is generated from
+:data:`DEFAULT_TRACK`; regenerate it with ``python -m hsmm_drake.railway``.
+
+Physical model (and why)
+------------------------
+A ``CurvilinearJoint`` in Drake 1.51.1 moves a frame along a *planar* curve (line segments and
+circular arcs in the plane normal to ``plane_normal``). A single such curve cannot both turn in
+the table plane and climb a bridge, and putting the bridge in a vertical plane would leave the
+curves of the layout unmodelled. The train is therefore carried by two joints in series:
+
+    track --(CurvilinearJoint "track_joint", table plane)--> guide --(prismatic z "car_lift")--> car
+
+- ``track_joint`` (q = arc length s in [0, L]) stands for the wheel flanges: it keeps the car on
+  the rails laterally and turns it with the curves. It is exact and lossless apart from a small
+  viscous damping (rolling resistance). Its lateral reaction is what the flanges would carry;
+  :mod:`hsmm_drake.systems.track_monitor` compares it with Nadal's flange-climb limit to decide
+  when a real train would have derailed (the kinematic joint itself never lets go).
+- ``car_lift`` (z >= 0) is the vertical freedom of a real car: the wheels *rest* on the rails
+  under gravity, they are not clamped to them. On the plain track the car sits on the joint's
+  lower limit (rail top); on the bridge it is carried by contact between a wheel sphere under
+  the car and the rail-top surfaces of the bridge (inclined and flat collision boxes whose top
+  faces are exactly the height profile h(s)). Pulling the car up the ramp costs m g sin(theta),
+  as on a real grade, and lifting it harder than its weight raises it off the rails.
+
+This is the most physical of the options that work in 1.51.1: gravity, grade resistance and
+wheel unloading come out of the simulation instead of a tuned spring, the track is one
+self-contained URDF (no extra force system to wire), and the car's position along the track is
+still a single exact coordinate. The price: the car stays level on the ramps (no pitch DOF) and
+rides a single central support point, so its height follows h(s) to within the contact
+penetration (< 0.5 mm) and the wheel-radius rounding at the ramp kinks.
+
+Geometry of :data:`DEFAULT_TRACK`
+---------------------------------
+Track frame T: origin on the table surface at the start of the centreline, x along the initial
+heading, z up; the centreline runs on the rail tops, ``rail_height`` = 10 mm above the table.
+A U-shaped open layout (total 0.951 m): 0.06 m straight, a 90 deg left curve of radius 0.15 m,
+a 0.36 m straight carrying the bridge (0.13 m ramp up, 0.06 m deck 35 mm high, 0.13 m ramp
+down, grade 15.1 deg), a second 90 deg left curve of radius 0.15 m and a 0.06 m straight.
+``models/scenes/railway.dmd.yaml`` welds T to the table at (-0.03, -0.33, 0.75) (world, no
+rotation): the layout spans x in [-0.03, 0.18], y in [-0.33, 0.33], the bridge crosses y = 0 at
+x = 0.18 and the coupling point the hand holds runs at z = 0.81 ... 0.845 m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence, Union
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from hsmm_drake.models import PACKAGE_NAME, models_dir
+
+TRACK_URL = f"package://{PACKAGE_NAME}/railway/track.urdf"
+"""The generated track + train URDF (model name ``railway``)."""
+
+RAILWAY_SCENE_URL = f"package://{PACKAGE_NAME}/scenes/railway.dmd.yaml"
+"""Directives placing the track on the table (process after ``wam_on_table.dmd.yaml``)."""
+
+MODEL_NAME = "railway"
+TRACK_BODY = "track"
+GUIDE_BODY = "guide"
+CAR_BODY = "car"
+COUPLING_FRAME = "coupling"
+TRACK_JOINT = "track_joint"
+LIFT_JOINT = "car_lift"
+
+_UP = np.array([0.0, 0.0, 1.0])
+
+
+# --------------------------------------------------------------------------------------------
+# The definition: plan pieces, bridge, car.
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LineSegment:
+    """A straight piece of the plan view."""
+
+    length: float
+
+
+@dataclass(frozen=True)
+class CircularArc:
+    """A circular piece of the plan view; ``angle`` > 0 turns left (CCW seen from above)."""
+
+    radius: float
+    angle: float
+
+    @property
+    def length(self) -> float:
+        return self.radius * abs(self.angle)
+
+
+Piece = Union[LineSegment, CircularArc]
+
+
+@dataclass(frozen=True)
+class Bridge:
+    """A rise and fall of the rails on one straight piece: ramp up, flat deck, ramp down."""
+
+    start: float
+    """Arc length (m) where the up-ramp begins."""
+    ramp_length: float
+    """Plan length (m) of each ramp."""
+    deck_length: float
+    """Plan length (m) of the flat deck."""
+    height: float
+    """Rise (m) of the deck above the plain track."""
+
+    @property
+    def end(self) -> float:
+        return self.start + 2 * self.ramp_length + self.deck_length
+
+    @property
+    def grade(self) -> float:
+        """Ramp angle (rad)."""
+        return math.atan2(self.height, self.ramp_length)
+
+    def knots(self) -> np.ndarray:
+        """The profile h(s) as (4, 2) knots (s, h); h is linear between them, 0 outside."""
+        s0, r, d, h = self.start, self.ramp_length, self.deck_length, self.height
+        return np.array([[s0, 0.0], [s0 + r, h], [s0 + r + d, h], [s0 + 2 * r + d, 0.0]])
+
+
+@dataclass(frozen=True)
+class CarSpec:
+    """The train: one car (a box) on a single central wheel support, coupling on its roof."""
+
+    mass: float = 0.3
+    """kg; with the guide's 1e-4 kg this is the weight the rails carry."""
+    length: float = 0.10
+    width: float = 0.05
+    body_height: float = 0.04
+    """Height (m) of the car body box."""
+    clearance: float = 0.01
+    """Height (m) of the body's underside above the rail top."""
+    wheel_radius: float = 0.008
+    """Radius (m) of the support sphere (collision) and of the drawn wheels."""
+    wheel_friction: float = 0.02
+    """Friction coefficient of the support sphere on the bridge (rolling, so small)."""
+
+    @property
+    def coupling_height(self) -> float:
+        """Height (m) of the coupling point (roof centre) above the rail top."""
+        return self.clearance + self.body_height
+
+
+@dataclass(frozen=True)
+class TrackSpec:
+    """An open (non-periodic) model railway: plan pieces from the track-frame origin along +x,
+    a bridge on one straight piece, the train car, and the drawing dimensions."""
+
+    pieces: tuple[Piece, ...]
+    bridge: Bridge
+    car: CarSpec = field(default_factory=CarSpec)
+    damping: float = 0.05
+    """Viscous damping (N s/m) along the track (rolling resistance of the train)."""
+    gauge: float = 0.032
+    """Distance (m) between the rail centres."""
+    rail_height: float = 0.010
+    """Height (m) of the rail tops (the centreline) above the track frame (table surface)."""
+    sleeper_spacing: float = 0.025
+    arc_chord_angle: float = math.radians(7.5)
+    """Largest angle (rad) of the chords that draw the rails on arcs."""
+
+    def __post_init__(self):
+        if not self.pieces:
+            raise ValueError("a track needs at least one piece")
+        for i, p in enumerate(self.pieces):
+            if isinstance(p, LineSegment):
+                if not p.length > 0:
+                    raise ValueError(f"piece {i}: line length must be positive, got {p.length}")
+            elif isinstance(p, CircularArc):
+                if not (p.radius > 0 and p.angle != 0 and abs(p.angle) < 2 * math.pi):
+                    raise ValueError(f"piece {i}: arc needs radius > 0 and 0 < |angle| < 2 pi")
+            else:
+                raise ValueError(f"piece {i}: expected LineSegment or CircularArc, got {p!r}")
+        b = self.bridge
+        if not (b.ramp_length > 0 and b.deck_length >= 0 and b.height > 0):
+            raise ValueError("bridge needs ramp_length > 0, deck_length >= 0, height > 0")
+        i = self.piece_index(b.start)
+        s0 = self.piece_starts[i]
+        if not (isinstance(self.pieces[i], LineSegment) and b.start >= s0
+                and b.end <= s0 + self.pieces[i].length):
+            raise ValueError(f"the bridge [{b.start}, {b.end}] must lie on one straight piece")
+        if not (self.damping >= 0 and self.gauge > 0 and self.rail_height > 0):
+            raise ValueError("need damping >= 0, gauge > 0, rail_height > 0")
+        c = self.car
+        if not (c.mass > 0 and c.length > 0 and c.width > 0 and c.body_height > 0
+                and c.wheel_radius > 0 and c.clearance >= 0 and c.wheel_friction >= 0):
+            raise ValueError("car dimensions and mass must be positive")
+
+    # ---- plan view ---------------------------------------------------------------------
+
+    @functools.cached_property
+    def piece_starts(self) -> np.ndarray:
+        """Arc length at the start of each piece."""
+        return np.concatenate([[0.0], np.cumsum([p.length for p in self.pieces])[:-1]])
+
+    @functools.cached_property
+    def _start_poses(self) -> list[tuple[np.ndarray, float]]:
+        """(plan point, heading) at the start of each piece, in the track frame."""
+        poses, p, psi = [], np.zeros(2), 0.0
+        for piece in self.pieces:
+            poses.append((p.copy(), psi))
+            p, psi = _plan_point(piece, p, psi, piece.length)
+        return poses
+
+    @property
+    def length(self) -> float:
+        return float(sum(p.length for p in self.pieces))
+
+    def piece_index(self, s: float) -> int:
+        """Index of the piece holding arc length s (clamped to the track)."""
+        return int(np.clip(np.searchsorted(self.piece_starts, s, side="right") - 1,
+                           0, len(self.pieces) - 1))
+
+    def plan(self, s: float) -> tuple[np.ndarray, float, float]:
+        """(x, y) point, heading psi and signed curvature of the plan view at arc length s."""
+        s = float(np.clip(s, 0.0, self.length))
+        i = self.piece_index(s)
+        p0, psi0 = self._start_poses[i]
+        piece = self.pieces[i]
+        point, psi = _plan_point(piece, p0, psi0, s - self.piece_starts[i])
+        kappa = 0.0 if isinstance(piece, LineSegment) else math.copysign(1.0 / piece.radius,
+                                                                           piece.angle)
+        return point, psi, kappa
+
+    # ---- bridge profile ----------------------------------------------------------------
+
+    def height(self, s: float) -> float:
+        """Bridge height h(s) above the plain track (0 off the bridge)."""
+        k = self.bridge.knots()
+        return float(np.interp(s, k[:, 0], k[:, 1], left=0.0, right=0.0))
+
+    def grade(self, s: float) -> float:
+        """dh/ds (the right derivative at the knots)."""
+        k = self.bridge.knots()
+        j = np.searchsorted(k[:, 0], s, side="right") - 1
+        if j < 0 or j >= len(k) - 1:
+            return 0.0
+        return float((k[j + 1, 1] - k[j, 1]) / (k[j + 1, 0] - k[j, 0]))
+
+    # ---- 3-D centreline in the track frame ----------------------------------------------
+
+    def position(self, s: float) -> np.ndarray:
+        """Centreline point (rail-top centre) at arc length s, track frame."""
+        (x, y), _, _ = self.plan(s)
+        return np.array([x, y, self.rail_height + self.height(s)])
+
+    def frame(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unit tangent t (3-D, along the grade), lateral n (horizontal, to the left) and
+        rail normal b = t x n (perpendicular to t, upward) at s, track frame."""
+        _, psi, _ = self.plan(s)
+        g = self.grade(s)
+        heading = np.array([math.cos(psi), math.sin(psi), 0.0])
+        t = (heading + g * _UP) / math.hypot(1.0, g)
+        n = np.array([-math.sin(psi), math.cos(psi), 0.0])
+        return t, n, np.cross(t, n)
+
+    def project(self, xy: Sequence[float]) -> float:
+        """Arc length of the plan-view point nearest to the (x, y) of a track-frame point."""
+        q = np.asarray(xy, float)[:2]
+        best, best_s = np.inf, 0.0
+        for i, (piece, (p0, psi0)) in enumerate(zip(self.pieces, self._start_poses)):
+            if isinstance(piece, LineSegment):
+                d = np.array([math.cos(psi0), math.sin(psi0)])
+                u = float(np.clip((q - p0) @ d, 0.0, piece.length))
+            else:
+                sgn = math.copysign(1.0, piece.angle)
+                c = p0 + piece.radius * sgn * np.array([-math.sin(psi0), math.cos(psi0)])
+                r = q - c
+                # Angle swept from the start radius, in the direction of travel.
+                a0 = math.atan2(p0[1] - c[1], p0[0] - c[0])
+                a = math.atan2(r[1], r[0])
+                swept = ((a - a0) * sgn) % (2 * math.pi)
+                total = abs(piece.angle)
+                if swept > total:  # outside the arc: the nearer end
+                    swept = total if swept - total < 2 * math.pi - swept else 0.0
+                u = swept * piece.radius
+            point, _ = _plan_point(piece, p0, psi0, u)
+            dist = float(np.sum((point - q) ** 2))
+            if dist < best:
+                best, best_s = dist, self.piece_starts[i] + u
+        return float(best_s)
+
+
+def _plan_point(piece: Piece, p0: np.ndarray, psi0: float, u: float) -> tuple[np.ndarray, float]:
+    """Plan point and heading a distance u into ``piece`` that starts at (p0, psi0)."""
+    if isinstance(piece, LineSegment):
+        return p0 + u * np.array([math.cos(psi0), math.sin(psi0)]), psi0
+    sgn = math.copysign(1.0, piece.angle)
+    r = piece.radius
+    psi = psi0 + sgn * u / r
+    centre = p0 + r * sgn * np.array([-math.sin(psi0), math.cos(psi0)])
+    return centre + r * sgn * np.array([math.sin(psi), -math.cos(psi)]), psi
+
+
+DEFAULT_TRACK = TrackSpec(
+    pieces=(
+        LineSegment(0.06),
+        CircularArc(0.15, math.pi / 2),
+        LineSegment(0.36),
+        CircularArc(0.15, math.pi / 2),
+        LineSegment(0.06),
+    ),
+    bridge=Bridge(start=0.06 + 0.15 * math.pi / 2 + 0.02, ramp_length=0.13, deck_length=0.06,
+                  height=0.035),
+)
+"""The track of the experiment (see the module docstring for its numbers)."""
+
+DEFAULT_PLACEMENT = (-0.03, -0.33, 0.75)
+"""Where ``railway.dmd.yaml`` welds the track frame (world, no rotation; a test checks it)."""
+
+
+# --------------------------------------------------------------------------------------------
+# The centreline in the world.
+# --------------------------------------------------------------------------------------------
+
+class RailwayTrack:
+    """A :class:`TrackSpec` placed in the world (pose X_WT of its track frame)."""
+
+    def __init__(self, spec: TrackSpec = DEFAULT_TRACK, X_WT: RigidTransform | None = None):
+        self.spec = spec
+        self.X_WT = RigidTransform() if X_WT is None else RigidTransform(X_WT)
+        self._R = self.X_WT.rotation().matrix()
+        self._p = self.X_WT.translation()
+        self._X_TW = self.X_WT.inverse()
+
+    @classmethod
+    def from_plant(cls, plant, spec: TrackSpec = DEFAULT_TRACK,
+                   model: str = MODEL_NAME) -> "RailwayTrack":
+        """Reads the track frame's pose from a finalized plant (the track body must be welded
+        to the world)."""
+        if not plant.HasModelInstanceNamed(model):
+            raise ValueError(f"the plant has no model instance {model!r} (the railway)")
+        instance = plant.GetModelInstanceByName(model)
+        if not plant.HasBodyNamed(TRACK_BODY, instance):
+            raise ValueError(f"model {model!r} has no body {TRACK_BODY!r}")
+        body = plant.GetBodyByName(TRACK_BODY, instance)
+        if not plant.IsAnchored(body):
+            raise ValueError(f"the railway's {TRACK_BODY!r} body is not welded to the world")
+        X_WT = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(), body)
+        return cls(spec, X_WT)
+
+    @property
+    def length(self) -> float:
+        return self.spec.length
+
+    def position(self, s: float) -> np.ndarray:
+        """World centreline point (rail-top centre) at arc length s."""
+        return self._R @ self.spec.position(s) + self._p
+
+    def coupling_point(self, s: float) -> np.ndarray:
+        """Where the coupling (the hand's grip) is when the car sits on the rails at s."""
+        return self.position(s) + self._R @ (self.spec.car.coupling_height * _UP)
+
+    def frame(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World tangent, lateral (left) and rail-normal (up) unit vectors at s."""
+        return tuple(self._R @ v for v in self.spec.frame(s))
+
+    def tangent(self, s: float) -> np.ndarray:
+        return self.frame(s)[0]
+
+    def project(self, p_W: Sequence[float]) -> float:
+        """Arc length of the centreline point nearest (in plan) to the world point p_W."""
+        return self.spec.project(self._X_TW @ np.asarray(p_W, float))
+
+    def sample(self, num: int = 200, coupling: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(s (num,), points (num, 3)) along the centreline, or along the coupling path."""
+        s = np.linspace(0.0, self.length, num)
+        f = self.coupling_point if coupling else self.position
+        return s, np.array([f(si) for si in s])
+
+
+@functools.lru_cache(maxsize=1)
+def default_railway() -> RailwayTrack:
+    """:data:`DEFAULT_TRACK` placed as in ``railway.dmd.yaml`` on the table of
+    ``wam_on_table.dmd.yaml`` (read from the directives, via a small plant)."""
+    from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from hsmm_drake.models import make_parser
+
+    plant = MultibodyPlant(0.0)
+    ProcessModelDirectives(ModelDirectives(directives=table_directives() + railway_directives()),
+                           plant, make_parser(plant))
+    plant.Finalize()
+    return RailwayTrack.from_plant(plant)
+
+
+def railway_directives():
+    """The directives of ``railway.dmd.yaml`` (for ``WamScenario.directives``)."""
+    from pydrake.multibody.parsing import LoadModelDirectives
+
+    from hsmm_drake.models import resolve_url
+
+    return list(LoadModelDirectives(resolve_url(RAILWAY_SCENE_URL)).directives)
+
+
+def table_directives():
+    """The table's directives from ``wam_on_table.dmd.yaml`` (add_model + its world weld)."""
+    from pydrake.multibody.parsing import LoadModelDirectives
+
+    from hsmm_drake.models import WAM_ON_TABLE_URL, resolve_url
+
+    keep = []
+    for d in LoadModelDirectives(resolve_url(WAM_ON_TABLE_URL)).directives:
+        if d.add_model is not None and d.add_model.name == "table":
+            keep.append(d)
+        elif d.add_weld is not None and d.add_weld.child.startswith("table::"):
+            keep.append(d)
+    return keep
+
+
+# --------------------------------------------------------------------------------------------
+# The URDF.
+# --------------------------------------------------------------------------------------------
+
+def _f(x: float) -> str:
+    text = f"{float(x):.10g}"
+    return "0" if text == "-0" else text
+
+
+def _vec(v) -> str:
+    return " ".join(_f(x) for x in v)
+
+
+def _box(name: str, centre, rpy, size, material: str | None, kind: str = "visual",
+         extra: str = "") -> str:
+    mat = f'<material name="{material}"/>' if material else ""
+    return (f'    <{kind} name="{name}"><origin xyz="{_vec(centre)}" rpy="{_vec(rpy)}"/>'
+            f'<geometry><box size="{_vec(size)}"/></geometry>{mat}{extra}</{kind}>\n')
+
+
+def _strip(p0, p1, width, thickness, top_offset=0.0):
+    """Centre, rpy and size of a box whose top face joins p0 -> p1 (track frame, a little
+    below by ``top_offset``)."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    d = p1 - p0
+    length = float(np.linalg.norm(d))
+    yaw = math.atan2(d[1], d[0])
+    pitch = -math.atan2(d[2], math.hypot(d[0], d[1]))
+    t = d / length
+    n = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    up = np.cross(t, n)
+    centre = 0.5 * (p0 + p1) - (top_offset + 0.5 * thickness) * up
+    return centre, (0.0, pitch, yaw), (length, width, thickness)
+
+
+def _breakpoints(spec: TrackSpec) -> list[float]:
+    """Arc lengths splitting the track into pieces that are straight in 3-D (arcs chorded)."""
+    points = {0.0, spec.length}
+    for i, piece in enumerate(spec.pieces):
+        s0 = spec.piece_starts[i]
+        points.add(s0)
+        if isinstance(piece, CircularArc):
+            n = max(1, math.ceil(abs(piece.angle) / spec.arc_chord_angle))
+            points.update(s0 + piece.length * k / n for k in range(1, n))
+    points.update(spec.bridge.knots()[:, 0])
+    return sorted(points)
+
+
+SLEEPER_THICKNESS = 0.004
+RAIL_WIDTH = 0.003
+DECK_THICKNESS = 0.008
+COLLISION_THICKNESS = 0.01
+
+
+def track_urdf(spec: TrackSpec = DEFAULT_TRACK) -> str:
+    """The URDF text of the track (link ``track``, visuals + bridge collision surfaces) and the
+    train (``guide`` on the curvilinear ``track_joint``, ``car`` on the prismatic
+    ``car_lift``, frame ``coupling`` on the car's roof)."""
+    car, b = spec.car, spec.bridge
+    rail_profile = spec.rail_height - SLEEPER_THICKNESS
+    out = ['<?xml version="1.0"?>\n',
+           "<!--\n  GENERATED by hsmm_drake.railway (python -m hsmm_drake.railway) from its\n"
+           "  TrackSpec: do not edit by hand. Track frame: origin on the table surface at the\n"
+           "  start of the centreline, x along the first piece, z up. See hsmm_drake/railway.py\n"
+           f"  for the model. Length {_f(spec.length)} m, bridge {_f(b.height)} m high on\n"
+           f"  [{_f(b.start)}, {_f(b.end)}] m, car {_f(car.mass)} kg.\n-->\n",
+           f'<robot name="{MODEL_NAME}" xmlns:drake="http://drake.mit.edu">\n',
+           '  <material name="sleeper"><color rgba="0.45 0.3 0.18 1"/></material>\n',
+           '  <material name="rail"><color rgba="0.6 0.6 0.65 1"/></material>\n',
+           '  <material name="deck"><color rgba="0.55 0.2 0.12 1"/></material>\n',
+           '  <material name="pier"><color rgba="0.5 0.5 0.48 1"/></material>\n',
+           '  <material name="car_body"><color rgba="0.1 0.35 0.7 1"/></material>\n',
+           '  <material name="wheel"><color rgba="0.1 0.1 0.1 1"/></material>\n',
+           '  <material name="coupling"><color rgba="0.95 0.75 0.1 1"/></material>\n',
+           f'\n  <link name="{TRACK_BODY}">\n',
+           '    <inertial><origin xyz="0 0 0"/><mass value="1.0"/>'
+           '<inertia ixx="0.02" iyy="0.02" izz="0.04" ixy="0" ixz="0" iyz="0"/></inertial>\n']
+
+    def base(s):  # point on the sleeper bottoms (bed) below the centreline
+        p = spec.position(s)
+        p[2] -= spec.rail_height
+        return p
+
+    # Sleepers.
+    n_sleepers = int(math.floor(spec.length / spec.sleeper_spacing)) + 1
+    offset = 0.5 * (spec.length - (n_sleepers - 1) * spec.sleeper_spacing)
+    for k in range(n_sleepers):
+        s = offset + k * spec.sleeper_spacing
+        _, psi, _ = spec.plan(s)
+        g = spec.grade(s)
+        centre = base(s) + np.array([0, 0, 0.5 * SLEEPER_THICKNESS])
+        out.append(_box(f"sleeper_{k}", centre, (0.0, -math.atan(g), psi),
+                        (0.008, spec.gauge + 0.024, SLEEPER_THICKNESS), "sleeper"))
+    # Rails: straight boxes between break points, on both sides.
+    cuts = _breakpoints(spec)
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        for k, (s0, s1) in enumerate(zip(cuts[:-1], cuts[1:])):
+            ends = []
+            for s in (s0, s1):
+                _, n_here, _ = spec.frame(s)
+                ends.append(spec.position(s) + sign * 0.5 * spec.gauge * n_here)
+            # Extend by half a rail width at each end to close the chord gaps.
+            d = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
+            centre, rpy, size = _strip(ends[0] - 0.5 * RAIL_WIDTH * d,
+                                       ends[1] + 0.5 * RAIL_WIDTH * d, RAIL_WIDTH, rail_profile)
+            out.append(_box(f"rail_{side}_{k}", centre, rpy, size, "rail"))
+    # Bridge: deck pieces under the sleepers, piers, and the rail-top collision surfaces.
+    knots = b.knots()
+    for k in range(len(knots) - 1):
+        s0, s1 = knots[k, 0], knots[k + 1, 0]
+        if s1 - s0 <= 0:
+            continue
+        centre, rpy, size = _strip(base(s0), base(s1), spec.gauge + 0.04, DECK_THICKNESS)
+        out.append(_box(f"deck_{k}", centre, rpy, size, "deck"))
+        centre, rpy, size = _strip(spec.position(s0), spec.position(s1), spec.gauge + 0.02,
+                                   COLLISION_THICKNESS)
+        friction = ('<drake:proximity_properties>'
+                    f'<drake:mu_dynamic value="{_f(car.wheel_friction)}"/>'
+                    f'<drake:mu_static value="{_f(car.wheel_friction)}"/>'
+                    '<drake:point_contact_stiffness value="20000"/>'
+                    '<drake:hunt_crossley_dissipation value="20"/>'
+                    '</drake:proximity_properties>')
+        out.append(_box(f"rail_top_{k}", centre, rpy, size, None, kind="collision",
+                        extra=friction))
+    pier_height = b.height - DECK_THICKNESS
+    for k, s in enumerate((knots[1, 0], knots[2, 0])):
+        _, psi, _ = spec.plan(s)
+        centre = base(s)
+        centre[2] = 0.5 * pier_height
+        out.append(_box(f"pier_{k}", centre, (0.0, 0.0, psi),
+                        (0.012, spec.gauge + 0.03, pier_height), "pier"))
+    out.append("  </link>\n")
+
+    # The train.
+    m = car.mass
+    lx, ly, lz = car.length, car.width, car.body_height
+    zc = car.clearance + 0.5 * lz
+    ixx, iyy, izz = m / 12 * (ly**2 + lz**2), m / 12 * (lx**2 + lz**2), m / 12 * (lx**2 + ly**2)
+    r = car.wheel_radius
+    out.append(
+        f'\n  <link name="{GUIDE_BODY}">\n'
+        "    <!-- The flange guide: follows the rails in plan; (almost) massless. -->\n"
+        '    <inertial><origin xyz="0 0 0"/><mass value="0.0001"/>'
+        '<inertia ixx="1e-9" iyy="1e-9" izz="1e-9" ixy="0" ixz="0" iyz="0"/></inertial>\n'
+        "  </link>\n"
+        f'\n  <link name="{CAR_BODY}">\n'
+        f"    <!-- Car frame: origin on the rail-top centreline, x forward, z up. -->\n"
+        f'    <inertial><origin xyz="0 0 {_f(zc)}"/><mass value="{_f(m)}"/>'
+        f'<inertia ixx="{_f(ixx)}" iyy="{_f(iyy)}" izz="{_f(izz)}" ixy="0" ixz="0" iyz="0"/>'
+        "</inertial>\n"
+        + _box("body", (0, 0, zc), (0, 0, 0), (lx, ly, lz), "car_body"))
+    for k, (x, y) in enumerate([(sx * 0.35 * lx, sy * 0.5 * spec.gauge)
+                                for sx in (1, -1) for sy in (1, -1)]):
+        out.append(f'    <visual name="wheel_{k}"><origin xyz="{_vec((x, y, r))}" '
+                   f'rpy="{_vec((math.pi / 2, 0, 0))}"/><geometry><cylinder radius="{_f(r)}" '
+                   f'length="0.004"/></geometry><material name="wheel"/></visual>\n')
+    out.append(
+        f'    <visual name="coupling"><origin xyz="0 0 {_f(car.coupling_height)}"/>'
+        '<geometry><sphere radius="0.006"/></geometry><material name="coupling"/></visual>\n'
+        f'    <collision name="support"><origin xyz="0 0 {_f(r)}"/>'
+        f'<geometry><sphere radius="{_f(r)}"/></geometry>'
+        '<drake:proximity_properties>'
+        f'<drake:mu_dynamic value="{_f(car.wheel_friction)}"/>'
+        f'<drake:mu_static value="{_f(car.wheel_friction)}"/>'
+        '<drake:point_contact_stiffness value="20000"/>'
+        '<drake:hunt_crossley_dissipation value="20"/>'
+        '</drake:proximity_properties></collision>\n'
+        "  </link>\n"
+        f'  <frame name="{COUPLING_FRAME}" link="{CAR_BODY}" '
+        f'xyz="0 0 {_f(car.coupling_height)}" rpy="0 0 0"/>\n')
+
+    curves = []
+    for p in spec.pieces:
+        if isinstance(p, LineSegment):
+            curves.append(f'      <drake:line_segment length="{_f(p.length)}"/>\n')
+        else:
+            curves.append(f'      <drake:circular_arc radius="{_f(p.radius)}" '
+                          f'angle="{p.angle!r}"/>\n')
+    out.append(
+        f'\n  <drake:joint name="{TRACK_JOINT}" type="curvilinear">\n'
+        f'    <origin xyz="0 0 {_f(spec.rail_height)}" rpy="0 0 0"/>\n'
+        f'    <parent link="{TRACK_BODY}"/>\n    <child link="{GUIDE_BODY}"/>\n'
+        '    <drake:initial_tangent xyz="1 0 0"/>\n    <drake:plane_normal xyz="0 0 1"/>\n'
+        '    <drake:is_periodic value="false"/>\n'
+        f'    <dynamics damping="{_f(spec.damping)}"/>\n'
+        "    <drake:curves>\n" + "".join(curves) + "    </drake:curves>\n"
+        "  </drake:joint>\n"
+        f'\n  <joint name="{LIFT_JOINT}" type="prismatic">\n'
+        "    <!-- The car rests on the rails (lower limit) or on the bridge surfaces. -->\n"
+        f'    <parent link="{GUIDE_BODY}"/>\n    <child link="{CAR_BODY}"/>\n'
+        '    <origin xyz="0 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>\n'
+        f'    <limit lower="0" upper="{_f(b.height + 0.1)}" effort="0" velocity="10"/>\n'
+        '    <dynamics damping="0"/>\n'
+        "  </joint>\n"
+        "</robot>\n")
+    return "".join(out)
+
+
+def write_track_urdf(spec: TrackSpec = DEFAULT_TRACK, path: str | Path | None = None) -> Path:
+    """Writes :func:`track_urdf` of ``spec`` to ``path`` (default: the package's
+    ``railway/track.urdf``) and returns the path."""
+    path = Path(path) if path is not None else models_dir() / "railway" / "track.urdf"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(track_urdf(spec))
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Write the model railway URDF.")
+    parser.add_argument("path", nargs="?", default=None,
+                        help="output file (default: models/railway/track.urdf)")
+    args = parser.parse_args(argv)
+    print(write_track_urdf(DEFAULT_TRACK, args.path))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,105 @@
+"""Shared machinery of the robot experiments: learn a skill from kinesthetic demonstrations,
+reproduce it on the WAM with a weighting, and run sweeps of perturbed reproductions in parallel."""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..io import load_model, save_model
+from ..learning import GaussianHSMM
+from ..learning.stable_ds import LinearSystems, fit_stable_linear_systems
+from ..systems.bank import LinearSystemBank
+from ..systems.perturbation import PerturbationConfig
+from ..systems.weighter import HsmmWeighter
+from ..weighting import make_weighting
+from .wam import WamScenario, build_wam_diagram
+
+WEIGHTINGS = {"thsmm": (0.0, 1.0), "gmm": (1.0, 0.0), "hsmm": (1.0, 1.0)}
+
+
+@dataclasses.dataclass
+class RobotSkill:
+    """A skill learned from demonstrations of 3-D end-effector positions."""
+    demos: list                 # downsampled demonstrations, (N_m, 3) each
+    dt: float                   # their sample period = the weighter's period (s)
+    hsmm: GaussianHSMM
+    systems: LinearSystems
+
+    def save(self, path) -> Path:
+        return save_model(path, self.hsmm, self.systems, {"dt": self.dt})
+
+    @classmethod
+    def load(cls, path) -> "RobotSkill":
+        hsmm, systems, meta = load_model(path)
+        if systems is None or "dt" not in meta:
+            raise ValueError(f"{path} holds no linear systems or no sample period 'dt'")
+        return cls([], float(meta["dt"]), hsmm, systems)
+
+
+def learn_skill(raw_demos, control_period: float, n_states: int, downsample: int, eps: float = 1e-3,
+                formulation: str = "per_state") -> RobotSkill:
+    """HSMM by EM and stable linear systems on demonstrations taken every ``downsample`` samples."""
+    demos = [np.asarray(x, dtype=float)[::downsample] for x in raw_demos]
+    dt = control_period * downsample
+    hsmm = GaussianHSMM(n_states).fit(demos)
+    velocities = [np.gradient(x, dt, axis=0) for x in demos]
+    weights = [hsmm.predict_proba(x) for x in demos]
+    systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, formulation=formulation)
+    return RobotSkill(demos, dt, hsmm, systems)
+
+
+CORNERS = {(1.0, 0.0): "gmm", (1.0, 1.0): "hsmm", (0.0, 1.0): "thsmm"}
+
+
+def weighter_for(skill: RobotSkill, w1: float, w2: float, form: str = "occupancy") -> HsmmWeighter:
+    """The generalized weighting (eq. 6), as the paper uses on the robot.
+
+    At the corners (GMM, HSMM, tHSMM) the equal, faster dedicated filters are used (the tests
+    check the equality); elsewhere the literal log-space evaluation of eq. (6).
+    """
+    name = CORNERS.get((float(w1), float(w2)))
+    if name is None:
+        weighting = make_weighting("generalized", skill.hsmm, w1=w1, w2=w2, form=form)
+    else:
+        weighting = make_weighting(name, skill.hsmm, **({} if name == "gmm" else {"form": form}))
+    return HsmmWeighter(weighting, skill.dt)
+
+
+def hold(start: float, duration: float) -> PerturbationConfig:
+    return PerturbationConfig(kind="hold", start=start, duration=duration)
+
+
+def reproduce(skill: RobotSkill, scenario: WamScenario, w1: float, w2: float, duration: float,
+              add_monitors: Callable | None = None, meshcat=None):
+    """Simulate one reproduction; returns (WamDiagram, Simulator) after ``duration`` seconds."""
+    built = build_wam_diagram(scenario, weighter=weighter_for(skill, w1, w2),
+                              bank=LinearSystemBank.from_systems(skill.systems),
+                              add_monitors=add_monitors, meshcat=meshcat)
+    simulator = built.simulate(duration)
+    return built, simulator
+
+
+def run_parallel(worker: Callable, jobs: list, processes: int | None = None, label: str = "run") -> list:
+    """Run ``worker(job)`` for every job on the machine's cores, printing a line per finished run."""
+    processes = processes or max(1, multiprocessing.cpu_count())
+    results = [None] * len(jobs)
+    t0 = time.perf_counter()
+    ctx = multiprocessing.get_context("spawn")      # Drake objects are not fork-safe
+    with ctx.Pool(processes) as pool:
+        for done, (index, result) in enumerate(pool.imap_unordered(_indexed, [(worker, i, j) for i, j in
+                                                                              enumerate(jobs)]), start=1):
+            results[index] = result
+            print(f"[{done}/{len(jobs)}] {label} {index}: {result.get('summary', '')} "
+                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+    return results
+
+
+def _indexed(args):
+    worker, index, job = args
+    return index, worker(job)
