@@ -315,7 +315,7 @@ BAD_INPUTS = [
     (([X0, X0], [Y0, Y0], [H0]), {}, "number of demonstrations differs"),
     ((X0, Y0, H0), {"eps": 0.0}, "eps must be a finite positive"),
     ((X0, Y0, H0), {"eps": -1e-3}, "eps must be a finite positive"),
-    ((X0, Y0, H0), {"target": np.zeros(3)}, "target must have size D=2"),
+    ((X0, Y0, H0), {"target": np.zeros(3)}, "target must have shape \\(2,\\) or \\(3, 2\\)"),
     ((X0, Y0, H0), {"target": np.array([0.0, np.nan])}, "target contains NaN"),
     ((X0[:2], Y0[:2], H0[:2]), {}, "too few samples"),
     (([], [], []), {}, "empty list"),

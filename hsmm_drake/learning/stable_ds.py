@@ -187,7 +187,9 @@ def fit_stable_linear_systems(
             (e.g. HMM/HSMM posteriors).
         eps: Stability margin (> 0): ``max eig((A_i + A_i^T)/2) <= -eps``.
         target: Optional (D,) attractor x*. If given, ``b_i = -A_i x*`` for every i, so
-            ``V = ||x - x*||^2`` decreases along the blend for any convex weights.
+            ``V = ||x - x*||^2`` decreases along the blend for any convex weights. A (K, D)
+            array gives every system its own attractor, ``b_i = -A_i x*_i`` (via points of a
+            sequence; each system then contracts towards its own point).
         formulation: ``"blended"`` minimises ``sum_n ||sum_i h_in (A_i x_n + b_i) - xdot_n||^2``
             (the field actually executed); ``"per_state"`` minimises
             ``sum_i sum_n h_in^2 ||A_i x_n + b_i - xdot_n||^2`` (decoupled per system).
@@ -203,7 +205,7 @@ def fit_stable_linear_systems(
     """
     X, Y, H = _validate_demos(positions, velocities, weights)
     eps = _validate_eps(eps)
-    target = _validate_target(target, X.shape[1])
+    target = _validate_target(target, X.shape[1], H.shape[1])
     formulation = _validate_choice(formulation, FORMULATIONS, "formulation")
     solver = _validate_choice(solver, SOLVERS, "solver")
 
@@ -299,13 +301,13 @@ def _validate_eps(eps: float) -> float:
     return eps
 
 
-def _validate_target(target: np.ndarray | None, D: int) -> np.ndarray | None:
-    """Return the target as a (D,) float array (or None)."""
+def _validate_target(target: np.ndarray | None, D: int, K: int) -> np.ndarray | None:
+    """Return the target as a (D,) shared or (K, D) per-system float array (or None)."""
     if target is None:
         return None
     t = np.asarray(target, dtype=float)
-    if t.shape != (D,):
-        raise ValueError(f"target must have size D={D}, got shape {np.shape(target)}")
+    if t.shape not in ((D,), (K, D)):
+        raise ValueError(f"target must have shape ({D},) or ({K}, {D}), got shape {np.shape(target)}")
     if not np.all(np.isfinite(t)):
         raise ValueError("target contains NaN or inf")
     return t
@@ -328,7 +330,7 @@ def _validate_choice(value: str, valid: tuple[str, ...], name: str) -> str:
 class _Data:
     """Scaled regression data: residual ``sum_i h_ni W_i phi_n - y_n`` (see module docstring)."""
 
-    phi: np.ndarray  # (N, F) features: [u, 1] or u - u* with a target
+    phi: np.ndarray  # (N, F) features [u, 1] or u - u*; (N, K, F) u - u*_i with per-system targets
     y: np.ndarray  # (N, D) velocities / s_v
     H: np.ndarray  # (N, K) weights
     mu: np.ndarray  # (D,) data centre
@@ -339,7 +341,7 @@ class _Data:
     @property
     def shape(self) -> tuple[int, int, int]:
         """(K, D, F): W has this shape."""
-        return self.H.shape[1], self.y.shape[1], self.phi.shape[1]
+        return self.H.shape[1], self.y.shape[1], self.phi.shape[-1]
 
 
 def _prepare(X: np.ndarray, Y: np.ndarray, H: np.ndarray, target: np.ndarray | None) -> _Data:
@@ -349,11 +351,15 @@ def _prepare(X: np.ndarray, Y: np.ndarray, H: np.ndarray, target: np.ndarray | N
     if not s_v > 0:
         s_v = 1.0  # all velocities are zero: any scale works
     U = (X - mu) / s_v
+    K = H.shape[1]
     if target is None:
         phi = np.hstack([U, np.ones((X.shape[0], 1))])
         centre = mu
-    else:
+    elif target.ndim == 1:
         phi = U - (target - mu) / s_v
+        centre = target
+    else:
+        phi = U[:, None, :] - (target - mu)[None, :, :] / s_v
         centre = target
     return _Data(phi=phi, y=Y / s_v, H=H, mu=mu, s_v=s_v, target=target, centre=centre)
 
@@ -365,7 +371,7 @@ def _unscale(W: np.ndarray, data: _Data) -> tuple[np.ndarray, np.ndarray]:
     if data.target is None:
         b = data.s_v * W[:, :, D] - A @ data.mu
     else:
-        b = -A @ data.target
+        b = -np.einsum("kij,kj->ki", A, np.broadcast_to(data.target, (A.shape[0], D)))
     return A, b
 
 
@@ -378,8 +384,12 @@ def _per_state_normal_equations(data: _Data) -> tuple[np.ndarray, np.ndarray]:
     """G_i = phi^T diag(h_i^2) phi / N (K, F, F) and g_i = phi^T diag(h_i^2) y / N (K, F, D)."""
     N = data.phi.shape[0]
     H2 = data.H**2
-    G = np.einsum("nk,nf,nl->kfl", H2, data.phi, data.phi, optimize=True) / N
-    g = np.einsum("nk,nf,nd->kfd", H2, data.phi, data.y, optimize=True) / N
+    if data.phi.ndim == 2:
+        G = np.einsum("nk,nf,nl->kfl", H2, data.phi, data.phi, optimize=True) / N
+        g = np.einsum("nk,nf,nd->kfd", H2, data.phi, data.y, optimize=True) / N
+    else:
+        G = np.einsum("nk,nkf,nkl->kfl", H2, data.phi, data.phi, optimize=True) / N
+        g = np.einsum("nk,nkf,nd->kfd", H2, data.phi, data.y, optimize=True) / N
     return G, g
 
 
@@ -404,7 +414,8 @@ def _quadratic_cost(data: _Data, formulation: str) -> tuple[np.ndarray, np.ndarr
     N = data.phi.shape[0]
     eye_d = np.eye(D)
     if formulation == "blended":
-        Psi = (data.H[:, :, None] * data.phi[:, None, :]).reshape(N, K * F)  # h_ni phi_nf
+        phi = data.phi if data.phi.ndim == 3 else data.phi[:, None, :]
+        Psi = (data.H[:, :, None] * phi).reshape(N, K * F)  # h_ni phi_nif
         G = (Psi.T @ Psi / N).reshape(K, F, K, F)
         g = (Psi.T @ data.y / N).reshape(K, F, D)
         Qh = np.einsum("ifkl,de->idfkel", G, eye_d)
@@ -510,7 +521,7 @@ def _verify_stability(
         # Shift to the margin, a few ulps inside; keep the field unchanged at `centre`.
         shift = excess[i] + 1e-9 * eps + 8 * np.finfo(float).eps * scale[i]
         A[i] -= shift * np.eye(A.shape[1])
-        b[i] += shift * centre
+        b[i] += shift * (centre if centre.ndim == 1 else centre[i])
         _LOG.info("system %d: projected by %.3g (solver %s tolerance)", i, shift, solver_name)
     lam = _max_sym_eig(A)
     bad = np.flatnonzero(lam > -eps * (1 - _EIG_TOL_REL))

@@ -42,15 +42,42 @@ class RobotSkill:
         return cls([], float(meta["dt"]), hsmm, systems)
 
 
-def learn_skill(raw_demos, control_period: float, n_states: int, downsample: int, eps: float = 1e-3,
-                formulation: str = "per_state") -> RobotSkill:
-    """HSMM by EM and stable linear systems on demonstrations taken every ``downsample`` samples."""
+def segment_ends(hsmm: GaussianHSMM, demos) -> np.ndarray:
+    """(K, D): where each state's segment ends, averaged over the demonstrations.
+
+    The end of state i in a demonstration is its last sample with i the most probable state;
+    a state that is never the most probable gets its mean.
+    """
+    ends = [[] for _ in range(hsmm.n_states)]
+    for x in demos:
+        labels = hsmm.predict_proba(x).argmax(axis=1)
+        for i in np.unique(labels):
+            ends[i].append(x[np.flatnonzero(labels == i)[-1]])
+    return np.array([np.mean(e, axis=0) if e else hsmm.means_[i] for i, e in enumerate(ends)])
+
+
+def learn_skill(raw_demos, control_period: float, n_states: int, downsample: int, reg: float = 1e-4,
+                eps: float = 1e-3, formulation: str = "per_state", n_iter: int = 300,
+                attractors: str = "segment_ends") -> RobotSkill:
+    """HSMM by EM and stable linear systems on demonstrations taken every ``downsample`` samples.
+
+    ``reg`` (m^2) is added to every output covariance: 1e-4 gives each Gaussian at least 1 cm of
+    spread, the order of the compliant arm's tracking error, so that a position-driven weighting
+    does not switch to a wrong state because the arm is a centimetre off the demonstrations.
+    ``attractors="segment_ends"`` makes each linear system contract towards the point where its
+    state's segment ends (b_i = -A_i x*_i), so that a time-driven weighting that has moved on
+    pulls the arm straight towards the current via point; ``"free"`` leaves b_i free.
+    """
     demos = [np.asarray(x, dtype=float)[::downsample] for x in raw_demos]
     dt = control_period * downsample
-    hsmm = GaussianHSMM(n_states).fit(demos)
+    hsmm = GaussianHSMM(n_states, reg=reg, n_iter=n_iter).fit(demos)
     velocities = [np.gradient(x, dt, axis=0) for x in demos]
     weights = [hsmm.predict_proba(x) for x in demos]
-    systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, formulation=formulation)
+    if attractors not in ("segment_ends", "free"):
+        raise ValueError(f"unknown attractors {attractors!r}; valid: 'segment_ends', 'free'")
+    target = segment_ends(hsmm, demos) if attractors == "segment_ends" else None
+    systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, formulation=formulation,
+                                        target=target)
     return RobotSkill(demos, dt, hsmm, systems)
 
 
