@@ -397,3 +397,19 @@ def test_property_every_system_meets_the_margin(seed, K, D, N, log_eps, log_scal
     fit = fit_stable_linear_systems(X, Y, H, eps=eps, target=target, formulation=formulation)
     assert np.all(fit.max_symmetric_eigenvalues() <= -eps)
     assert np.all(max_sym_eig(fit.A) <= -eps * (1 - 1e-9))
+
+
+def test_per_system_targets_make_each_system_contract_to_its_own_point():
+    rng = np.random.default_rng(11)
+    K, D, N = 3, 2, 400
+    targets = rng.normal(size=(K, D))
+    X = rng.normal(size=(N, D))
+    H = rng.dirichlet(np.ones(K), size=N)
+    A_true = np.array([-(1.5 + i) * np.eye(D) for i in range(K)])
+    Y = np.einsum("nk,kij,nkj->ni", H, A_true, X[:, None, :] - targets[None])
+    for formulation in ("blended", "per_state"):
+        fit = fit_stable_linear_systems(X, Y, H, target=targets, eps=0.5, formulation=formulation)
+        np.testing.assert_allclose(np.einsum("kij,kj->ki", fit.A, targets) + fit.b, 0.0, atol=1e-9)
+        assert np.all(fit.max_symmetric_eigenvalues() <= -0.5 * (1 - 1e-6))
+        if formulation == "blended":
+            np.testing.assert_allclose(fit.A, A_true, atol=1e-4)
