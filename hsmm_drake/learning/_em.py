@@ -45,6 +45,39 @@ class ConvergenceMonitor:
         return self.stop_reason.startswith("converged")
 
 
+class EMEstimator:
+    """What the EM estimators share: hyperparameter checks and the EM loop.
+
+    Subclasses define ``_letters`` (the parameter letters of ``params``/``init_params``),
+    ``_name`` (for the log) and ``_em_iteration(demos) -> log-likelihood`` (one E and M step).
+    """
+
+    _letters = ""
+    _name = ""
+
+    def _check_settings(self) -> tuple[int, int, float]:
+        from ._checks import check_n_states, check_params, check_positive
+        k = check_n_states(self.n_states)
+        self.reg = check_positive("reg", self.reg, allow_zero=True)
+        n_iter, tol = check_em_settings(self.n_iter, self.tol)
+        check_params("params", self.params, self._letters)
+        check_params("init_params", self.init_params, self._letters)
+        return k, n_iter, tol
+
+    def _run_em(self, demos, n_iter: int, tol: float) -> None:
+        self.mean_length_ = float(np.mean([len(x) for x in demos]))
+        monitor = ConvergenceMonitor(tol, n_iter, self._name)
+        while not monitor.report(self._em_iteration(demos)):
+            pass
+        self.monitor_ = monitor
+        self.n_iter_, self.converged_ = len(monitor.history), monitor.converged
+
+    def _require(self, names) -> None:
+        for name in names:
+            if not hasattr(self, name):
+                raise ValueError(f"{name} is not in init_params and was not set (use from_params)")
+
+
 def check_em_settings(n_iter, tol) -> tuple[int, float]:
     if isinstance(n_iter, bool) or not isinstance(n_iter, (int, np.integer)) or n_iter < 1:
         raise ValueError(f"n_iter must be an integer >= 1, got {n_iter!r}")

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import logsumexp
 
-from ._checks import check_demonstrations, check_n_states, check_params, check_positive, check_probability_vector
-from ._em import ConvergenceMonitor, check_em_settings
+from ._checks import check_demonstrations, check_probability_vector
+from ._em import EMEstimator
 from .gaussian import GaussianSet, check_gaussians, regularized_covariance
 from .init import time_bin_gaussians
 
 
-class GaussianMixture:
+class GaussianMixture(EMEstimator):
     """GMM: p(x) = sum_k weights_k N(x; means_k, covars_k).
 
     Args:
@@ -23,6 +23,7 @@ class GaussianMixture:
     """
 
     _letters = "wmc"
+    _name = "GMM"
 
     def __init__(self, n_states: int, reg: float = 1e-6, n_iter: int = 100, tol: float = 1e-4,
                  params: str = "wmc", init_params: str = "wmc"):
@@ -39,24 +40,17 @@ class GaussianMixture:
 
     # -- public API ---------------------------------------------------------------------------
     def fit(self, demos) -> "GaussianMixture":
-        k = check_n_states(self.n_states)
-        self.reg = check_positive("reg", self.reg, allow_zero=True)
-        n_iter, tol = check_em_settings(self.n_iter, self.tol)
-        check_params("params", self.params, self._letters)
-        check_params("init_params", self.init_params, self._letters)
+        k, n_iter, tol = self._check_settings()
         demos = check_demonstrations(demos, n_states=k)
-        self.mean_length_ = float(np.mean([len(x) for x in demos]))
         self._initialize(demos, k)
-        X = np.vstack(demos)
-        monitor = ConvergenceMonitor(tol, n_iter, "GMM")
-        while True:
-            resp, ll = self._e_step(X)
-            self._m_step(X, resp)
-            if monitor.report(ll):
-                break
-        self.monitor_ = monitor
-        self.n_iter_, self.converged_ = len(monitor.history), monitor.converged
+        self._run_em(demos, n_iter, tol)
         return self
+
+    def _em_iteration(self, demos) -> float:
+        X = np.vstack(demos)
+        resp, ll = self._e_step(X)
+        self._m_step(X, resp)
+        return ll
 
     def score(self, demos) -> float:
         """Total log-likelihood of the demonstrations."""
@@ -80,9 +74,7 @@ class GaussianMixture:
             self.covars_ = covars
         if "w" in self.init_params:
             self.weights_ = np.full(k, 1.0 / k)
-        for name in ("weights_", "means_", "covars_"):
-            if not hasattr(self, name):
-                raise ValueError(f"{name} is not in init_params and was not set (use from_params)")
+        self._require(("weights_", "means_", "covars_"))
 
     def _e_step(self, X):
         with np.errstate(divide="ignore"):

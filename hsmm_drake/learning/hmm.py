@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import (check_demonstrations, check_n_states, check_params, check_positive,
-                      check_probability_vector, check_transmat)
-from ._em import ConvergenceMonitor, check_em_settings
+from ._checks import check_demonstrations, check_probability_vector, check_transmat
+from ._em import EMEstimator
 from .gaussian import GaussianSet, check_gaussians, regularized_covariance
 from .init import left_to_right_transmat, mean_bin_length, time_bin_gaussians
 
@@ -49,7 +48,7 @@ def forward_backward(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndar
     return gamma, xi_sum, float(log_c.sum())
 
 
-class GaussianHMM:
+class GaussianHMM(EMEstimator):
     """HMM with one full-covariance Gaussian per state.
 
     Args:
@@ -64,6 +63,7 @@ class GaussianHMM:
     """
 
     _letters = "stmc"
+    _name = "HMM"
 
     def __init__(self, n_states: int, left_to_right: bool = True, reg: float = 1e-6, n_iter: int = 100,
                  tol: float = 1e-4, params: str = "stmc", init_params: str = "stmc"):
@@ -88,23 +88,16 @@ class GaussianHMM:
 
     # -- public API ---------------------------------------------------------------------------
     def fit(self, demos) -> "GaussianHMM":
-        k = check_n_states(self.n_states)
-        self.reg = check_positive("reg", self.reg, allow_zero=True)
-        n_iter, tol = check_em_settings(self.n_iter, self.tol)
-        check_params("params", self.params, self._letters)
-        check_params("init_params", self.init_params, self._letters)
+        k, n_iter, tol = self._check_settings()
         demos = check_demonstrations(demos, n_states=k)
-        self.mean_length_ = float(np.mean([len(x) for x in demos]))
         self._initialize(demos, k)
-        monitor = ConvergenceMonitor(tol, n_iter, "HMM")
-        while True:
-            stats, ll = self._e_step(demos)
-            self._m_step(stats)
-            if monitor.report(ll):
-                break
-        self.monitor_ = monitor
-        self.n_iter_, self.converged_ = len(monitor.history), monitor.converged
+        self._run_em(demos, n_iter, tol)
         return self
+
+    def _em_iteration(self, demos) -> float:
+        stats, ll = self._e_step(demos)
+        self._m_step(stats)
+        return ll
 
     def score(self, demos) -> float:
         """Total log-likelihood of the demonstrations."""
@@ -132,13 +125,7 @@ class GaussianHMM:
 
     # -- EM -----------------------------------------------------------------------------------
     def _initialize(self, demos, k):
-        means, covars = time_bin_gaussians(demos, k, self.reg)
-        if "m" in self.init_params:
-            self.means_ = means
-        if "c" in self.init_params:
-            self.covars_ = covars
-        if "s" in self.init_params:
-            self.startprob_ = np.eye(k)[0] if self.left_to_right else np.full(k, 1.0 / k)
+        initialize_gaussians_and_start(self, demos, k)
         if "t" in self.init_params:
             stay = 1.0 - 1.0 / max(mean_bin_length(demos, k), 1.0 + 1e-9)
             if self.left_to_right:
@@ -146,9 +133,7 @@ class GaussianHMM:
             else:
                 self.transmat_ = np.full((k, k), (1.0 - stay) / max(k - 1, 1))
                 np.fill_diagonal(self.transmat_, stay if k > 1 else 1.0)
-        for name in ("startprob_", "transmat_", "means_", "covars_"):
-            if not hasattr(self, name):
-                raise ValueError(f"{name} is not in init_params and was not set (use from_params)")
+        self._require(("startprob_", "transmat_", "means_", "covars_"))
 
     def _e_step(self, demos):
         g = self.gaussians
@@ -167,9 +152,25 @@ class GaussianHMM:
         if "s" in self.params:
             self.startprob_ = stats["start"] / stats["start"].sum()
         if "t" in self.params:
-            rows = stats["trans"].sum(axis=1, keepdims=True)
-            self.transmat_ = np.where(rows > 1e-300, stats["trans"] / np.maximum(rows, 1e-300), self.transmat_)
+            self.transmat_ = normalized_rows(stats["trans"], self.transmat_)
         update_gaussians(self, np.vstack(stats["X"]), np.vstack(stats["gamma"]))
+
+
+def normalized_rows(counts: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """Transition counts normalized per row; a row without counts keeps its previous values."""
+    rows = counts.sum(axis=1, keepdims=True)
+    return np.where(rows > 1e-300, counts / np.maximum(rows, 1e-300), previous)
+
+
+def initialize_gaussians_and_start(model, demos, k) -> None:
+    """Time-bin Gaussians and the start probabilities, for the letters in init_params."""
+    means, covars = time_bin_gaussians(demos, k, model.reg)
+    if "m" in model.init_params:
+        model.means_ = means
+    if "c" in model.init_params:
+        model.covars_ = covars
+    if "s" in model.init_params:
+        model.startprob_ = np.eye(k)[0] if model.left_to_right else np.full(k, 1.0 / k)
 
 
 def update_gaussians(model, X: np.ndarray, gamma: np.ndarray) -> None:

@@ -14,12 +14,11 @@ from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from .. import _kernels
-from ._checks import (check_demonstrations, check_n_states, check_params, check_positive,
-                      check_probability_vector, check_transmat)
-from ._em import ConvergenceMonitor, check_em_settings
+from ._checks import check_demonstrations, check_positive, check_probability_vector, check_transmat
+from ._em import EMEstimator
 from .gaussian import GaussianSet, check_gaussians
-from .hmm import GaussianHMM, update_gaussians
-from .init import left_to_right_transmat, mean_bin_length, time_bin_gaussians
+from .hmm import GaussianHMM, initialize_gaussians_and_start, normalized_rows, update_gaussians
+from .init import left_to_right_transmat, mean_bin_length
 
 _MAX_EXP = 700.0
 PMF_FLOOR = 1e-30   # duration probabilities below PMF_FLOOR * max are set to zero (no subnormals)
@@ -129,7 +128,7 @@ def forward_backward_numpy(log_b, startprob, transmat, pmf, right_censored: bool
     }
 
 
-class GaussianHSMM:
+class GaussianHSMM(EMEstimator):
     """Hidden semi-Markov model: Gaussian outputs, Gaussian state durations, zero-diagonal transitions.
 
     Durations are in samples (steps): p_i(d) = N(d; duration_means_[i], duration_vars_[i]) on
@@ -154,6 +153,7 @@ class GaussianHSMM:
     """
 
     _letters = "stmcd"
+    _name = "HSMM"
 
     def __init__(self, n_states: int, dmax: int | None = None, left_to_right: bool = True, reg: float = 1e-6,
                  min_duration_var: float = 0.5, right_censored: bool = False, n_iter: int = 100, tol: float = 1e-4,
@@ -210,27 +210,20 @@ class GaussianHSMM:
 
     # -- public API ---------------------------------------------------------------------------
     def fit(self, demos) -> "GaussianHSMM":
-        k = check_n_states(self.n_states)
-        self.reg = check_positive("reg", self.reg, allow_zero=True)
+        k, n_iter, tol = self._check_settings()
         self.min_duration_var = check_positive("min_duration_var", self.min_duration_var)
-        n_iter, tol = check_em_settings(self.n_iter, self.tol)
-        check_params("params", self.params, self._letters)
-        check_params("init_params", self.init_params, self._letters)
         self._check_dmax()
         demos = check_demonstrations(demos, n_states=k)
         self.dmax_ = int(self.dmax) if self.dmax is not None else default_dmax([len(x) for x in demos], k)
-        self.mean_length_ = float(np.mean([len(x) for x in demos]))
         self._initialize(demos, k)
-        monitor = ConvergenceMonitor(tol, n_iter, "HSMM")
-        while True:
-            stats, ll = self._e_step(demos)
-            self._m_step(stats, demos)
-            if monitor.report(ll):
-                break
-        self.monitor_ = monitor
-        self.n_iter_, self.converged_ = len(monitor.history), monitor.converged
+        self._run_em(demos, n_iter, tol)
         self._warn_if_durations_press_dmax()
         return self
+
+    def _em_iteration(self, demos) -> float:
+        stats, ll = self._e_step(demos)
+        self._m_step(stats, demos)
+        return ll
 
     def score(self, demos) -> float:
         """Total log-likelihood of the demonstrations."""
@@ -276,14 +269,8 @@ class GaussianHSMM:
             raise ValueError(f"dmax must be an integer >= 1 or None, got {self.dmax!r}")
 
     def _initialize(self, demos, k):
-        means, covars = time_bin_gaussians(demos, k, self.reg)
+        initialize_gaussians_and_start(self, demos, k)
         bin_len = mean_bin_length(demos, k)
-        if "m" in self.init_params:
-            self.means_ = means
-        if "c" in self.init_params:
-            self.covars_ = covars
-        if "s" in self.init_params:
-            self.startprob_ = np.eye(k)[0] if self.left_to_right else np.full(k, 1.0 / k)
         if "t" in self.init_params:
             if self.left_to_right or k == 1:
                 self.transmat_ = left_to_right_transmat(k, stay=None)
@@ -292,9 +279,7 @@ class GaussianHSMM:
         if "d" in self.init_params:
             self.duration_means_ = np.full(k, bin_len)
             self.duration_vars_ = np.full(k, max((0.5 * bin_len) ** 2, self.min_duration_var))
-        for name in ("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_"):
-            if not hasattr(self, name):
-                raise ValueError(f"{name} is not in init_params and was not set (use from_params)")
+        self._require(("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_"))
 
     def _sequence_stats(self, x, gaussians, pmf):
         try:
@@ -324,9 +309,7 @@ class GaussianHSMM:
         if "s" in self.params:
             self.startprob_ = stats["start"] / stats["start"].sum()
         if "t" in self.params:
-            counts = stats["trans"]
-            rows = counts.sum(axis=1, keepdims=True)
-            self.transmat_ = np.where(rows > 1e-300, counts / np.maximum(rows, 1e-300), self.transmat_)
+            self.transmat_ = normalized_rows(stats["trans"], self.transmat_)
         if "d" in self.params:
             w = stats["durations"]
             for i in np.flatnonzero(w.sum(axis=1) > 1e-10):

@@ -351,7 +351,6 @@ def _prepare(X: np.ndarray, Y: np.ndarray, H: np.ndarray, target: np.ndarray | N
     if not s_v > 0:
         s_v = 1.0  # all velocities are zero: any scale works
     U = (X - mu) / s_v
-    K = H.shape[1]
     if target is None:
         phi = np.hstack([U, np.ones((X.shape[0], 1))])
         centre = mu

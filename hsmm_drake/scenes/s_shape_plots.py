@@ -73,7 +73,7 @@ def figure2(skill, results, config, path):
 
 
 def sweep_figure(sweep, path):
-    w1, w2 = np.array(sweep["w1"]), np.array(sweep["w2"])
+    w1 = np.array(sweep["w1"])
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     for ax, key, title in ((axes[0], "skipped_fraction_perturbed", "skipped fraction of the path after the hold"),
                            (axes[1], "path_error_perturbed", "mean distance to the demonstrated path")):
