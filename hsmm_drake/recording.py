@@ -14,14 +14,15 @@ PALETTE = [Rgba(0.85, 0.33, 0.10, 1), Rgba(0.0, 0.45, 0.74, 1), Rgba(0.47, 0.67,
 
 
 def _xyz(X: np.ndarray, scale: float, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(3, N) viewer points; 2-D data is drawn upright in the x-z plane, facing the camera."""
     X = np.asarray(X, dtype=float) * scale
     if X.shape[1] == 2:
-        X = np.column_stack([X, np.zeros(len(X))])
+        X = np.column_stack([X[:, 0], np.zeros(len(X)), X[:, 1]])
     return (X + np.asarray(offset)).T
 
 
 def record_point_reproductions(path: Path, demos, runs: dict, dt: float, markers: dict | None = None,
-                               scale: float = 0.01, spacing: float = 1.2, fps: float = 30.0) -> Path:
+                               scale: float = 0.01, spacing: float = 0.7, fps: float = 30.0) -> Path:
     """Write an HTML animation of 2-D/3-D reproductions, one panel per run, side by side.
 
     Args:
@@ -33,10 +34,13 @@ def record_point_reproductions(path: Path, demos, runs: dict, dt: float, markers
     meshcat = Meshcat()
     try:
         meshcat.Delete()
+        meshcat.SetProperty("/Grid", "visible", False)
+        centre = np.array([spacing * (len(runs) - 1) / 2, 0.0, 0.25])
+        meshcat.SetCameraPose(centre + np.array([0.0, -2.4, 0.3]), centre)
         meshcat.StartRecording(frames_per_second=fps, set_visualizations_while_recording=False)
         n_frames = 1 + max(len(X) for X in runs.values())
         for col, (name, X) in enumerate(runs.items()):
-            offset = (spacing * col, 0.0, 0.0)
+            offset = (spacing * col, 0.0, 0.25)
             for m, demo in enumerate(demos):
                 meshcat.SetLine(f"{name}/demos/{m}", _xyz(demo, scale, offset), 2.0, Rgba(0.5, 0.5, 0.5, 1))
             colour = PALETTE[col % len(PALETTE)]
