@@ -107,6 +107,8 @@ class WamDiagram:
     meshcat: Meshcat | None = None
     weights_log: VectorLogSink | None = None
     monitors: dict = field(default_factory=dict)
+    force_sources: list = field(default_factory=list)
+    """The systems of ``extra_force_sources``."""
 
     def simulate(self, duration: float, simulator: Simulator | None = None) -> Simulator:
         """Runs from t = 0 (or continues ``simulator``) for ``duration`` seconds; records the
@@ -220,7 +222,8 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
                       weighter: SystemOrFactory | None = None,
                       bank: SystemOrFactory | None = None, hand: SystemOrFactory | None = None,
                       meshcat: Meshcat | None = None, log_details: bool = False,
-                      add_monitors: Callable | None = None) -> WamDiagram:
+                      add_monitors: Callable | None = None,
+                      extra_force_sources: Callable | None = None) -> WamDiagram:
     """Builds the WAM diagram of ``scenario``.
 
     Args:
@@ -237,6 +240,13 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
         add_monitors: ``f(builder, plant) -> dict[str, System]`` that adds task monitors (e.g. a
             ButtonMonitor on the plant's state) before the diagram is built; the dict is kept in
             ``WamDiagram.monitors``. With a weighter, its weights are logged in ``weights_log``.
+            It is called after ``extra_force_sources``.
+        extra_force_sources: ``f(builder, plant) -> list[System]`` of further spatial-force
+            sources (e.g. a grasp coupling the hand to an object), each with inputs
+            ``body_poses`` and ``body_spatial_velocities`` and output ``spatial_forces``; they
+            are added to the builder unless ``f`` already did, wired like the perturbation and
+            the hand, and all sources are merged by an ``ExternallyAppliedSpatialForceMultiplexer``.
+            They are kept in ``WamDiagram.force_sources``.
     The velocity systems may also be given as factories (callables without arguments).
     """
     _check_scenario(scenario)
@@ -303,6 +313,19 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
     if hand is not None:
         hand_system = builder.AddNamedSystem("teacher_hand", _as_system(hand, "hand", plant))
         force_sources.append(hand_system)
+    extra = []
+    if extra_force_sources is not None:
+        extra = list(extra_force_sources(builder, plant) or [])
+        present = builder.GetSystems()
+        for i, source in enumerate(extra):
+            if not isinstance(source, System):
+                raise ValueError(f"extra_force_sources returned {source!r}, not a Drake System")
+            if not any(source is p for p in present):
+                builder.AddSystem(source)
+            for kind, name in (("input", "body_poses"), ("input", "body_spatial_velocities"),
+                               ("output", "spatial_forces")):
+                _port(source, kind, name, None, f"extra force source {i}")
+        force_sources += extra
     for source in force_sources:
         builder.Connect(plant.get_body_poses_output_port(), source.GetInputPort("body_poses"))
         builder.Connect(plant.get_body_spatial_velocities_output_port(),
@@ -310,9 +333,9 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
     if len(force_sources) == 1:
         builder.Connect(force_sources[0].GetOutputPort("spatial_forces"),
                         plant.get_applied_spatial_force_input_port())
-    elif len(force_sources) == 2:
+    elif len(force_sources) > 1:
         mux = builder.AddNamedSystem("force_multiplexer",
-                                     ExternallyAppliedSpatialForceMultiplexer(2))
+                                     ExternallyAppliedSpatialForceMultiplexer(len(force_sources)))
         for i, source in enumerate(force_sources):
             builder.Connect(source.GetOutputPort("spatial_forces"), mux.get_input_port(i))
         builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
@@ -344,4 +367,4 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
                       controller_plant=controller_plant, controller=controller,
                       position_log=position_log, scenario=scenario, perturbation=perturbation,
                       hand=hand_system, visualizer=visualizer, meshcat=meshcat,
-                      monitors=monitors, **result, **logs)
+                      monitors=monitors, force_sources=extra, **result, **logs)

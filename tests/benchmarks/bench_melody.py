@@ -1,0 +1,103 @@
+"""Speed of the melody task (a script, not collected by pytest).
+
+    python tests/benchmarks/bench_melody.py [--model PATH] [--runs 10] [--processes 2]
+                                            [--breakdown] [--json PATH]
+
+Prints (targets in brackets):
+    rtf            one reproduction (tHSMM, no perturbation, no recording): simulated time over
+                   the wall time of Simulator.AdvanceTo (>= 10), and end to end with the build
+    sweep_seconds  the sweep of diagrams/melody.py: --runs holds x 2 weightings in parallel (<= 300)
+With --breakdown, also the exclusive time of each Python system in one reproduction (_breakdown.py).
+Without --model the skill is learned first (two kinesthetic demonstrations).
+"""
+
+import argparse
+import json
+import platform
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+from _breakdown import instrument, print_breakdown
+
+from hsmm_drake.scenes.melody import (MelodyConfig, add_button_monitor, learn, melody_scenario, run_melody,
+                                      sweep_jobs, sweep_worker, white_release_time)
+from hsmm_drake.scenes.robot_task import WEIGHTINGS, RobotSkill, run_parallel, weighter_for
+from hsmm_drake.scenes.wam import build_wam_diagram
+from hsmm_drake.systems.bank import LinearSystemBank
+
+
+def build(skill, weighting="thsmm"):
+    w1, w2 = WEIGHTINGS[weighting]
+    return build_wam_diagram(melody_scenario(), weighter=weighter_for(skill, w1, w2),
+                             bank=LinearSystemBank.from_systems(skill.systems), add_monitors=add_button_monitor)
+
+
+def time_reproduction(skill, duration):
+    t0 = time.perf_counter()
+    built = build(skill)
+    t1 = time.perf_counter()
+    built.simulate(duration)
+    t2 = time.perf_counter()
+    return {"simulated_s": duration, "build_s": t1 - t0, "simulate_s": t2 - t1,
+            "rtf": duration / (t2 - t1), "rtf_end_to_end": duration / (t2 - t0)}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", type=Path, default=None)
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--processes", type=int, default=None)
+    parser.add_argument("--repeats", type=int, default=3, help="reproductions timed (the best is reported)")
+    parser.add_argument("--breakdown", action="store_true")
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module="hsmm_drake.learning")
+    config = MelodyConfig()
+    duration = config.task_duration + 4.0                  # as run_melody
+    tmp = tempfile.TemporaryDirectory()
+    if args.model is None:
+        t0 = time.perf_counter()
+        skill = learn(config)
+        model = skill.save(Path(tmp.name) / "melody_model.npz")
+        print(f"learned in {time.perf_counter() - t0:.1f} s")
+    else:
+        model, skill = args.model, RobotSkill.load(args.model)
+
+    time_reproduction(skill, 1.0)                          # warm up (imports, numba caches)
+    timings = [time_reproduction(skill, duration) for _ in range(args.repeats)]
+    best = max(timings, key=lambda r: r["rtf"])
+    print(f"one reproduction: {best['simulated_s']:.1f} s simulated in {best['simulate_s']:.2f} s: "
+          f"{best['rtf']:.1f}x real time (target >= 10); with the build {best['rtf_end_to_end']:.1f}x")
+    out = {"machine": platform.platform(), "processor": platform.processor(), "reproduction": best,
+           "reproductions": timings}
+
+    if args.breakdown:
+        with instrument() as breakdown:
+            built = build(skill)
+            t0 = time.perf_counter()
+            built.simulate(duration)
+            wall = time.perf_counter() - t0
+        rows = breakdown.report(wall, round(duration / built.scenario.control_period))
+        print_breakdown(rows, wall, duration)
+        out["breakdown"] = {"wall_s": wall, "rows": rows}
+
+    release = {}
+    for w in ("thsmm", "gmm"):
+        release[w] = white_release_time(run_melody(skill, config, w)["timing"])
+        if release[w] is None:
+            raise SystemExit(f"the {w} reproduction never released the white button")
+    jobs = sweep_jobs(model, release, args.runs, seed=0)
+    t0 = time.perf_counter()
+    run_parallel(sweep_worker, jobs, args.processes, label="melody")
+    sweep_s = time.perf_counter() - t0
+    print(f"sweep: {len(jobs)} runs ({args.runs} holds x 2 weightings) in {sweep_s:.1f} s (target <= 300)")
+    out.update(sweep_seconds=sweep_s, sweep_runs=len(jobs))
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+        print(f"json: {args.json}")
+
+
+if __name__ == "__main__":
+    main()
