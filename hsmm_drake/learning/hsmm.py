@@ -51,13 +51,17 @@ def forward_backward(log_b, startprob, transmat, pmf, right_censored: bool):
         raise FloatingPointError(f"the sequence is impossible under the model at sample {bad}")
     gamma, seg_start, durations, end = _kernels.hsmm_backward_loops(filt, scaled_b, start, transmat, pmf,
                                                                     right_censored)
+    return _expected_counts(filt, gamma, seg_start, durations, startprob, transmat, pmf, end, log_c)
+
+
+def _expected_counts(filt, gamma, seg_start, durations, startprob, transmat, pmf, end, log_c):
+    """The E-step's statistics from the (unnormalized by ``end``) forward-backward quantities."""
     if end <= 0.0:
         raise FloatingPointError("no segment can end at the last sample")
-    trans = transmat * (filt[:-1, :, 0].T @ seg_start[1:]) / end
     return {
         "gamma": gamma / end,
         "start": startprob * seg_start[0] / end,
-        "trans": trans,
+        "trans": transmat * (filt[:-1, :, 0].T @ seg_start[1:]) / end,
         "durations": durations * pmf / end,
         "log_likelihood": float(log_c + math.log(end)),
     }
@@ -118,14 +122,7 @@ def forward_backward_numpy(log_b, startprob, transmat, pmf, right_censored: bool
             bwd = np.empty((k, dmax))
             bwd[:, 1:] = g[:, :-1]
             bwd[:, 0] = transmat @ seg_start[t]
-    trans = transmat * (filt[:-1, :, 0].T @ seg_start[1:]) / end
-    return {
-        "gamma": gamma / end,
-        "start": startprob * seg_start[0] / end,
-        "trans": trans,
-        "durations": durations * pmf / end,
-        "log_likelihood": float(log_c.sum() + math.log(end)),
-    }
+    return _expected_counts(filt, gamma, seg_start, durations, startprob, transmat, pmf, end, log_c.sum())
 
 
 class GaussianHSMM(EMEstimator):
