@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
   Barrett WAM, 7 DOF, without hand: written for hsmm_drake from published numbers only
-  (see /work/shared/reference/wam-facts.md for the sources of every value).
+  (see the project notes shared/reference/wam-facts.md for the sources of every value).
 
   Kinematics:  Barrett DH parameters (WAM user's manual, Table 5) expressed as a URDF chain in
                which every joint turns about its link's local +z axis.
