@@ -1,6 +1,7 @@
 """Random models and data for the tests."""
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem
 
 from hsmm_drake.learning import GaussianHSMM
 from hsmm_drake.learning.gaussian import GaussianSet
@@ -41,3 +42,18 @@ def left_right_hsmm(K=3, D=2, seed=0, dmax=60):
     means = np.column_stack([np.arange(K, dtype=float), (np.arange(K) % 2).astype(float)])[:, :D]
     return GaussianHSMM.from_params(np.eye(K)[0], A, means, np.array([0.2 * np.eye(D)] * K),
                                     rng.uniform(12, 25, size=K), rng.uniform(4, 10, size=K), dmax=dmax)
+
+
+class PointAttractor(LeafSystem):
+    """xdot = -k (x - x*): a stable linear velocity field standing in for the bank."""
+
+    def __init__(self, target, gain=1.0):
+        super().__init__()
+        self._target, self._gain = np.asarray(target, float), gain
+        self._position = self.DeclareVectorInputPort("position", 3)
+        self.DeclareVectorOutputPort(
+            "velocity_command", 3, self._calc_velocity,
+            prerequisites_of_calc={self.input_port_ticket(self._position.get_index())})
+
+    def _calc_velocity(self, context, output):
+        output.SetFromVector(-self._gain * (self._position.Eval(context) - self._target))

@@ -11,24 +11,13 @@ from hsmm_drake.scenes.wam import WamScenario, build_wam_diagram, load_wam_scena
 from hsmm_drake.systems.controller import CompliantControllerConfig
 from hsmm_drake.systems.perturbation import PerturbationConfig
 
+from helpers import PointAttractor
+
 START = np.array([0.1242, 0.0, 1.2045])  # the pusher tip in the ready pose
 TARGET = START + np.array([0.10, 0.25, -0.20])
 H = 0.002
 
 
-class PointAttractor(LeafSystem):
-    """xdot = -k (x - x*): a stable linear velocity field standing in for the bank."""
-
-    def __init__(self, target, gain=1.0):
-        super().__init__()
-        self._target, self._gain = np.asarray(target, float), gain
-        self._position = self.DeclareVectorInputPort("position", 3)
-        self.DeclareVectorOutputPort(
-            "velocity_command", 3, self._calc_velocity,
-            prerequisites_of_calc={self.input_port_ticket(self._position.get_index())})
-
-    def _calc_velocity(self, context, output):
-        output.SetFromVector(-self._gain * (self._position.Eval(context) - self._target))
 
 
 class ConstantWeighter(LeafSystem):

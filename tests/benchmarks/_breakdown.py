@@ -95,3 +95,14 @@ def print_breakdown(rows: dict, wall: float, simulated: float) -> None:
     print(f"  breakdown of one reproduction ({simulated:.1f} s simulated in {wall:.2f} s, instrumented):")
     for label, r in rows.items():
         print(f"    {label:32s} {r['s']:6.2f} s {100 * r['share']:5.1f} %  {r['us_per_step']:6.0f} us/step")
+
+
+def time_reproduction(build, duration: float) -> tuple[dict, object, object]:
+    """Build a WAM diagram with ``build()``, simulate ``duration`` s; returns (times, built, simulator)."""
+    t0 = time.perf_counter()
+    built = build()
+    t1 = time.perf_counter()
+    simulator = built.simulate(duration)
+    t2 = time.perf_counter()
+    return ({"simulated_s": duration, "build_s": t1 - t0, "simulate_s": t2 - t1,
+             "rtf": duration / (t2 - t1), "rtf_end_to_end": duration / (t2 - t0)}, built, simulator)

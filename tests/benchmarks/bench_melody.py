@@ -20,6 +20,7 @@ import warnings
 from pathlib import Path
 
 from _breakdown import instrument, print_breakdown
+from _breakdown import time_reproduction as timed
 
 from hsmm_drake.scenes.melody import (MelodyConfig, add_button_monitor, learn, melody_scenario, run_melody,
                                       sweep_jobs, sweep_worker, white_release_time)
@@ -35,13 +36,7 @@ def build(skill, weighting="thsmm"):
 
 
 def time_reproduction(skill, duration):
-    t0 = time.perf_counter()
-    built = build(skill)
-    t1 = time.perf_counter()
-    built.simulate(duration)
-    t2 = time.perf_counter()
-    return {"simulated_s": duration, "build_s": t1 - t0, "simulate_s": t2 - t1,
-            "rtf": duration / (t2 - t1), "rtf_end_to_end": duration / (t2 - t0)}
+    return timed(lambda: build(skill), duration)[0]
 
 
 def main(argv=None):

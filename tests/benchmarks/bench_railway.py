@@ -20,6 +20,7 @@ import warnings
 from pathlib import Path
 
 from _breakdown import instrument, print_breakdown
+from _breakdown import time_reproduction as timed
 
 from hsmm_drake.scenes.railway_task import (RailwayConfig, build_railway_diagram, learn, run_railway,
                                             sweep_jobs, sweep_worker)
@@ -27,14 +28,9 @@ from hsmm_drake.scenes.robot_task import RobotSkill, run_parallel
 
 
 def time_reproduction(skill, config, weighting="gmm"):
-    t0 = time.perf_counter()
-    built = build_railway_diagram(skill, config, weighting)
-    t1 = time.perf_counter()
-    simulator = built.simulate(config.run_duration)
-    t2 = time.perf_counter()
+    times, built, simulator = timed(lambda: build_railway_diagram(skill, config, weighting), config.run_duration)
     assert built.monitors["track"].derailment(simulator.get_context()) is None
-    return {"simulated_s": config.run_duration, "build_s": t1 - t0, "simulate_s": t2 - t1,
-            "rtf": config.run_duration / (t2 - t1), "rtf_end_to_end": config.run_duration / (t2 - t0)}
+    return times
 
 
 def main(argv=None):

@@ -15,7 +15,9 @@ ratio compliant / idc.
 import argparse
 import json
 import platform
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat
@@ -23,11 +25,14 @@ from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from hsmm_drake.models import make_parser
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # tests/ for helpers.py
+from helpers import PointAttractor  # noqa: E402
 from hsmm_drake.scenes.wam import (WamScenario, build_wam_diagram, make_controller_plant,
                                    scene_directives)
 
@@ -35,19 +40,6 @@ START = np.array([0.1242, 0.0, 1.2045])
 TARGET = START + np.array([0.10, 0.25, -0.20])
 
 
-class PointAttractor(LeafSystem):
-    """xdot = -k (x - x*), the stand-in velocity field."""
-
-    def __init__(self, target, gain=1.0):
-        super().__init__()
-        self._target, self._gain = np.asarray(target, float), gain
-        self._position = self.DeclareVectorInputPort("position", 3)
-        self.DeclareVectorOutputPort(
-            "velocity_command", 3, self._calc_velocity,
-            prerequisites_of_calc={self.input_port_ticket(self._position.get_index())})
-
-    def _calc_velocity(self, context, output):
-        output.SetFromVector(-self._gain * (self._position.Eval(context) - self._target))
 
 
 def time_runs(diagram, duration, repeats, before=None, after=None):
