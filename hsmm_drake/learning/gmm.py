@@ -8,7 +8,7 @@ from scipy.special import logsumexp
 from ._checks import check_demonstrations, check_probability_vector
 from ._em import EMEstimator
 from .gaussian import GaussianSet, check_gaussians, regularized_covariance
-from .init import time_bin_gaussians
+from .hmm import initialize_gaussians
 
 
 class GaussianMixture(EMEstimator):
@@ -67,11 +67,7 @@ class GaussianMixture(EMEstimator):
 
     # -- EM -----------------------------------------------------------------------------------
     def _initialize(self, demos, k):
-        means, covars = time_bin_gaussians(demos, k, self.reg)
-        if "m" in self.init_params:
-            self.means_ = means
-        if "c" in self.init_params:
-            self.covars_ = covars
+        initialize_gaussians(self, demos, k)
         if "w" in self.init_params:
             self.weights_ = np.full(k, 1.0 / k)
         self._require(("weights_", "means_", "covars_"))

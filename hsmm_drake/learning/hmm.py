@@ -162,13 +162,18 @@ def normalized_rows(counts: np.ndarray, previous: np.ndarray) -> np.ndarray:
     return np.where(rows > 1e-300, counts / np.maximum(rows, 1e-300), previous)
 
 
-def initialize_gaussians_and_start(model, demos, k) -> None:
-    """Time-bin Gaussians and the start probabilities, for the letters in init_params."""
+def initialize_gaussians(model, demos, k) -> None:
+    """Time-bin means and covariances, for the letters 'm' and 'c' of init_params."""
     means, covars = time_bin_gaussians(demos, k, model.reg)
     if "m" in model.init_params:
         model.means_ = means
     if "c" in model.init_params:
         model.covars_ = covars
+
+
+def initialize_gaussians_and_start(model, demos, k) -> None:
+    """Time-bin Gaussians and the start probabilities, for the letters in init_params."""
+    initialize_gaussians(model, demos, k)
     if "s" in model.init_params:
         model.startprob_ = np.eye(k)[0] if model.left_to_right else np.full(k, 1.0 / k)
 
