@@ -25,7 +25,8 @@ MELODY_URL = f"package://{models.PACKAGE_NAME}/scenes/melody_buttons.dmd.yaml"
 BUTTON_DIR = Path(models.models_dir()) / "buttons"
 TRAVEL = 0.02
 STIFFNESS = 100.0
-SPRING_REFERENCE = 0.006
+SPRING_REFERENCE = 0.002943               # carries the cap at q = 0
+UPPER_STOP = 0.002
 DAMPING = 2.0
 CAP_MASS = 0.03
 G = 9.81
@@ -77,7 +78,7 @@ def test_buttons_parse_unactuated_with_spring_and_limits(scene):
         assert joint.name() == "press"
         np.testing.assert_allclose(joint.translation_axis(), [0, 0, 1])
         np.testing.assert_allclose(joint.position_lower_limits(), [-TRAVEL])
-        np.testing.assert_allclose(joint.position_upper_limits(), [0.0])
+        np.testing.assert_allclose(joint.position_upper_limits(), [UPPER_STOP])
         assert joint.default_damping() == pytest.approx(DAMPING)
     n_elements = plant.num_force_elements()
     elements = map(plant.get_force_element, map(ForceElementIndex, range(n_elements)))
@@ -150,7 +151,7 @@ def test_ten_newtons_press_a_cap_and_it_returns_when_released():
 
     force_port.FixValue(plant_context, cap_force(plant, "button_red", 0.0))
     simulator.AdvanceTo(0.3)
-    assert abs(joint.get_translation(plant_context)) < 1e-4  # preloaded against the top stop
+    assert abs(joint.get_translation(plant_context)) < 1e-4  # floats on its spring at q = 0
     force_port.FixValue(plant_context, cap_force(plant, "button_red", 2.0))
     simulator.AdvanceTo(0.8)
     depth = joint.get_translation(plant_context)
@@ -172,8 +173,8 @@ def test_ten_newtons_press_a_cap_and_it_returns_when_released():
     assert all(abs(j.get_translation(plant_context)) < 1e-4 for j in others)
 
 
-@pytest.mark.parametrize("force, pressed", [(0.9, False), (1.6, True), (4.0, True)])
-def test_press_threshold_lies_between_one_and_two_newtons(force, pressed):
+@pytest.mark.parametrize("force, pressed", [(0.8, False), (1.3, True), (4.0, True)])
+def test_press_threshold_is_one_newton(force, pressed):
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.002)
     add_table_and_buttons(plant)
@@ -188,7 +189,7 @@ def test_press_threshold_lies_between_one_and_two_newtons(force, pressed):
     simulator.AdvanceTo(0.5)
     depth = plant.GetJointByName("press", plant.GetModelInstanceByName("button_blue")) \
         .get_translation(plant_context)
-    # Static balance, or the lower stop once the force exceeds about 2.3 N.
+    # Static balance, or the lower stop once the force exceeds 2.0 N.
     assert depth == pytest.approx(max(static_depth(force), -TRAVEL), abs=5e-4)
     assert [name for _, name in monitor.press_events(root)] == (["button_blue"] if pressed else [])
 
@@ -385,3 +386,13 @@ def test_melody_wav_rejects_unknown_buttons(tmp_path):
     second = int(0.4 * rate)
     assert dominant_frequency(data[second + 500:second + 6000].astype(float), rate) == \
         pytest.approx(880, abs=8)
+
+
+def test_monitor_log_overflow_is_reported_not_hidden(bare_plant):
+    monitor = ButtonMonitor(bare_plant, BUTTON_JOINTS, debounce=0.0, period=PERIOD, max_events=2)
+    q, _, _ = history()
+    context, _ = run_monitor(monitor, bare_plant, q)
+    with pytest.raises(ValueError, match="max_events=2"):
+        monitor.press_events(context)
+    with pytest.raises(ValueError, match="max_events"):
+        ButtonMonitor(bare_plant, max_events=0)

@@ -22,10 +22,10 @@ tell which body touched (reference/drake-notes.md, section 2.6).
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import ModelInstanceIndex, PrismaticJoint
 from pydrake.systems.framework import EventStatus, LeafSystem
 
@@ -36,10 +36,10 @@ BUTTON_JOINTS = tuple(f"{model}::press" for model in BUTTON_MODELS)
 """Scoped names of their prismatic joints."""
 
 DEFAULT_PRESS_DEPTH = 0.010
-"""m; half of the 0.02 m travel of models/buttons/button_*.sdf, reached with about 6 N."""
+"""m; half of the 0.02 m travel of models/buttons/button_*.sdf, reached with 1.0 N on the cap."""
 
 DEFAULT_RELEASE_DEPTH = 0.005
-"""m; the cap is released once it has come back above 5 mm (about 3.5 N on it)."""
+"""m; the cap is released once it has come back above 5 mm (0.5 N on it)."""
 
 # Tolerance on "has the change lasted `debounce` seconds": periodic event times carry rounding.
 _TIME_TOLERANCE = 1e-9
@@ -102,9 +102,11 @@ class ButtonMonitor(LeafSystem):
     Output port ``pressed``: one 0/1 flag per button, in ``joint_names`` order. It is a state
     output (no direct feedthrough), so it shows the value of the last update.
 
-    State: discrete ``pressed`` flags and ``candidate`` onset times (NaN when the raw reading
-    agrees with the flag), plus an abstract tuple of events ``(time, button_index, is_press)``.
-    A periodic unrestricted update every ``period`` seconds (first at t = 0) advances them.
+    State, all numeric (discrete groups): the ``pressed`` flags; the ``candidate`` onset times
+    (NaN when the raw reading agrees with the flag); and the event log ``[count, t_0, button_0,
+    is_press_0, t_1, ...]`` with room for ``max_events`` events. A periodic discrete update every
+    ``period`` seconds (first at t = 0) advances them. Numeric state keeps the update cheap: an
+    abstract (Python object) log would be deep-copied by the framework at every update.
 
     Args:
         plant: the finalized MultibodyPlant whose state is connected to ``state``.
@@ -116,13 +118,14 @@ class ButtonMonitor(LeafSystem):
         release_depth: m; released when q > -release_depth; 0 <= release_depth < press_depth.
         debounce: s; a change must persist this long to count (0: take every change at once).
         period: s; the update period.
+        max_events: room in the event log; the queries raise if more events happened.
     """
 
     def __init__(self, plant, joint_names: Sequence[str] = BUTTON_JOINTS,
                  button_names: Sequence[str] | None = None, *,
                  press_depth: float = DEFAULT_PRESS_DEPTH,
                  release_depth: float = DEFAULT_RELEASE_DEPTH,
-                 debounce: float = 0.01, period: float = 0.002):
+                 debounce: float = 0.01, period: float = 0.002, max_events: int = 256):
         super().__init__()
         if isinstance(joint_names, str):
             raise ValueError("joint_names: expected a sequence of joint names, got one string")
@@ -141,6 +144,9 @@ class ButtonMonitor(LeafSystem):
             raise ValueError(f"debounce: need a finite value >= 0, got {debounce}")
         if not (np.isfinite(period) and period > 0.0):
             raise ValueError(f"period: need a finite value > 0, got {period}")
+        if isinstance(max_events, bool) or not isinstance(max_events, (int, np.integer)) \
+                or max_events < 1:
+            raise ValueError(f"max_events: need an integer >= 1, got {max_events!r}")
 
         joints = [find_prismatic_joint(plant, name) for name in joint_names]
         if len({int(j.index()) for j in joints}) != len(joints):
@@ -171,8 +177,9 @@ class ButtonMonitor(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("state", plant.num_multibody_states())
         self._pressed_index = self.DeclareDiscreteState(np.zeros(n))
         self._candidate_index = self.DeclareDiscreteState(np.full(n, np.nan))
-        self._events_index = self.DeclareAbstractState(AbstractValue.Make(tuple()))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update_buttons)
+        self._max_events = int(max_events)
+        self._events_index = self.DeclareDiscreteState(np.zeros(1 + 3 * self._max_events))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_buttons)
         self._pressed_port = self.DeclareStateOutputPort("pressed", self._pressed_index)
 
     # --- properties ---------------------------------------------------------------------------
@@ -217,34 +224,40 @@ class ButtonMonitor(LeafSystem):
         context = self._own_context(context)
         return self._state_port.Eval(context)[self._position_indices]
 
-    def _update_buttons(self, context, state):
-        q = self._state_port.Eval(context)[self._position_indices]
-        t = context.get_time()
-        pressed = context.get_discrete_state(self._pressed_index).get_value().copy()
-        candidate = context.get_discrete_state(self._candidate_index).get_value().copy()
+    def _update_buttons(self, context, discrete_state):
+        # Plain floats: for a handful of buttons they are several times faster than numpy.
+        q = self._state_port.Eval(context)[self._position_indices].tolist()
+        pressed = context.get_discrete_state(self._pressed_index).get_value().tolist()
+        candidate = context.get_discrete_state(self._candidate_index).get_value().tolist()
+        was_idle = all(math.isnan(c) for c in candidate)
+        t = None
         new_events = []
         for i, qi in enumerate(q):
             is_pressed = pressed[i] > 0.5
-            # The raw reading with hysteresis: stay in the current state inside the band.
-            if is_pressed:
-                raw = not qi > -self._release_depth
-            else:
-                raw = qi < -self._press_depth
+            # The raw reading with hysteresis: a pressed button stays pressed inside the band.
+            raw = (qi <= -self._release_depth) if is_pressed else (qi < -self._press_depth)
             if raw == is_pressed:
-                candidate[i] = np.nan
+                candidate[i] = math.nan
                 continue
-            if np.isnan(candidate[i]):
+            t = context.get_time() if t is None else t
+            if math.isnan(candidate[i]):
                 candidate[i] = t
             if t - candidate[i] >= self._debounce - _TIME_TOLERANCE:
                 pressed[i] = 1.0 if raw else 0.0
-                new_events.append((float(candidate[i]), i, bool(raw)))
-                candidate[i] = np.nan
-        state.get_mutable_discrete_state(self._pressed_index).SetFromVector(pressed)
-        state.get_mutable_discrete_state(self._candidate_index).SetFromVector(candidate)
+                new_events.append((candidate[i], float(i), pressed[i]))
+                candidate[i] = math.nan
+        if t is None and was_idle:
+            return EventStatus.DidNothing()        # the common case: every button at rest
+        discrete_state.set_value(self._pressed_index, pressed)
+        discrete_state.set_value(self._candidate_index, candidate)
         if new_events:
-            events = context.get_abstract_state(self._events_index).get_value()
-            state.get_mutable_abstract_state(self._events_index).set_value(
-                tuple(events) + tuple(new_events))
+            log = context.get_discrete_state(self._events_index).get_value().copy()
+            for event in new_events:
+                count = int(log[0])
+                if count < self._max_events:
+                    log[1 + 3 * count:4 + 3 * count] = event
+                log[0] = count + 1                  # counts the events that found no room too
+            discrete_state.set_value(self._events_index, log)
         return EventStatus.Succeeded()
 
     # --- queries ------------------------------------------------------------------------------
@@ -258,8 +271,15 @@ class ButtonMonitor(LeafSystem):
 
     def _events(self, context, is_press: bool) -> list[tuple[float, str]]:
         context = self._own_context(context)
-        events = context.get_abstract_state(self._events_index).get_value()
-        out = [(t, self._button_names[i]) for t, i, press in events if press == is_press]
+        log = context.get_discrete_state(self._events_index).get_value()
+        count = int(log[0])
+        if count > self._max_events:
+            raise ValueError(
+                f"the buttons changed {count} times but the monitor's log holds max_events="
+                f"{self._max_events}; build the ButtonMonitor with a larger max_events")
+        events = log[1:1 + 3 * count].reshape(count, 3)
+        out = [(float(t), self._button_names[int(i)]) for t, i, press in events
+               if (press > 0.5) == is_press]
         return sorted(out, key=lambda e: (e[0], self._button_names.index(e[1])))
 
     def press_events(self, context) -> list[tuple[float, str]]:
