@@ -57,6 +57,27 @@ def test_weighter_output_is_the_filter_step_and_updates_commit_it(name):
         sim.AdvanceTo((n + 1) * 0.01)           # the periodic update at n * 0.01 commits step n
 
 
+@pytest.mark.parametrize("name", MECHANISMS)
+def test_sampled_weighter_holds_the_step_of_each_update(name):
+    model = left_right_hsmm(K=3)
+    X = model.sample(random_state=1)[0][:20]
+    weighter = HsmmWeighter(make_weighting(name, model, **_options(name)), period=0.01, sampled=True)
+    assert not weighter.HasDirectFeedthrough(0, 0)
+    reference = make_weighting(name, model, **_options(name)).run(X)
+    sim = Simulator(weighter)
+    ctx = sim.get_mutable_context()
+    port = weighter.GetInputPort("position")
+    port.FixValue(ctx, X[0])
+    sim.Initialize()
+    np.testing.assert_allclose(weighter.GetOutputPort("weights").Eval(ctx), reference[0], atol=1e-14)
+    for n, x in enumerate(X):
+        port.FixValue(ctx, x)
+        sim.AdvanceTo((n + 0.5) * 0.01)         # the update at n * 0.01 takes x_n
+        np.testing.assert_allclose(weighter.GetOutputPort("weights").Eval(ctx), reference[n], atol=1e-14)
+        port.FixValue(ctx, X[0] + 5.0)          # a position between updates changes nothing
+        np.testing.assert_allclose(weighter.GetOutputPort("weights").Eval(ctx), reference[n], atol=1e-14)
+
+
 def test_weighter_rejects_positions_of_the_wrong_size():
     weighter = HsmmWeighter(make_weighting("hsmm", left_right_hsmm()), period=0.01)
     builder = DiagramBuilder()

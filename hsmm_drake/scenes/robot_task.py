@@ -88,14 +88,16 @@ def weighter_for(skill: RobotSkill, w1: float, w2: float, form: str = "occupancy
     """The generalized weighting (eq. 6), as the paper uses on the robot.
 
     At the corners (GMM, HSMM, tHSMM) the equal, faster dedicated filters are used (the tests
-    check the equality); elsewhere the literal log-space evaluation of eq. (6).
+    check the equality); elsewhere the literal log-space evaluation of eq. (6). The filter runs
+    at the skill's sample period and its weights are held in between (``sampled=True``), as on
+    the robot, where the controller runs 10 times faster than the HSMM.
     """
     name = CORNERS.get((float(w1), float(w2)))
     if name is None:
         weighting = make_weighting("generalized", skill.hsmm, w1=w1, w2=w2, form=form)
     else:
         weighting = make_weighting(name, skill.hsmm, **({} if name == "gmm" else {"form": form}))
-    return HsmmWeighter(weighting, skill.dt)
+    return HsmmWeighter(weighting, skill.dt, sampled=True)
 
 
 def hold(start: float, duration: float) -> PerturbationConfig:
