@@ -271,3 +271,33 @@ def test_bad_plant_or_frame_raises(plant):
     free.Finalize()
     with pytest.raises(ValueError, match="fully actuated"):
         CartesianCompliantController(free, "pusher::tip")
+
+
+def _random_law_inputs(rng, n=7):
+    A = rng.normal(size=(n, n))
+    M = A @ A.T + n * np.eye(n)
+    J = rng.normal(size=(6, n))
+    R = RollPitchYaw(rng.uniform(-3, 3, 3)).ToRotationMatrix().matrix().ravel()
+    R_d = RollPitchYaw(rng.uniform(-3, 3, 3)).ToRotationMatrix().matrix().ravel()
+    q, q0, v = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    u, a_ff, tau_ff = rng.normal(size=3), rng.normal(size=3), rng.normal(size=n)
+    gains = np.array([rng.uniform(0, 5), rng.uniform(0, 30), rng.uniform(1, 30), rng.uniform(0, 8),
+                      rng.uniform(0, 1), rng.uniform(0, 3), rng.uniform(0, 2),
+                      float(rng.integers(2)), float(rng.integers(2))])
+    effort = rng.uniform(1, 50, n)
+    return J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effort
+
+
+def test_compiled_control_law_equals_the_numpy_one_on_random_cases():
+    from hsmm_drake.systems._control_law import compliant_torque, compliant_torque_numpy
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        args = _random_law_inputs(rng)
+        np.testing.assert_allclose(compliant_torque(*args), compliant_torque_numpy(*args),
+                                   rtol=1e-10, atol=1e-10)
+    args = list(_random_law_inputs(rng))
+    args[1] = -np.eye(7)                       # a mass matrix that is not positive definite
+    args[10][8] = 1.0
+    for law in (compliant_torque, compliant_torque_numpy):
+        with pytest.raises(ValueError, match="not positive definite"):
+            law(*args)

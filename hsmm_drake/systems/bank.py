@@ -24,6 +24,7 @@ class LinearSystemBank(LeafSystem):
             raise ValueError("A and b must be finite")
         self.A, self.b = A, b
         k, d = b.shape
+        self._A_rows = A.reshape(k * d, d)          # one product gives every A_i x
         self._position = self.DeclareVectorInputPort("position", d)
         self._weights = self.DeclareVectorInputPort("weights", k)
         self.DeclareVectorOutputPort(
@@ -39,4 +40,4 @@ class LinearSystemBank(LeafSystem):
     def _calc_velocity(self, context, output: BasicVector):
         x = self._position.Eval(context)
         h = self._weights.Eval(context)
-        output.SetFromVector(h @ (self.A @ x + self.b))
+        output.SetFromVector(h @ ((self._A_rows @ x).reshape(self.b.shape) + self.b))

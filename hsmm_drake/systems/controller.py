@@ -35,7 +35,6 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.linalg import lapack
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
@@ -43,6 +42,7 @@ from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from hsmm_drake.models import find_frame
+from hsmm_drake.systems._control_law import compliant_torque
 
 
 @dataclass
@@ -91,16 +91,10 @@ class CompliantControllerConfig:
         return replace(self, **changes)
 
 
-# Flat indices of S[2,1], S[0,2], S[1,0] and of S[1,2], S[2,0], S[0,1] in a row-major 3 x 3.
-_VEE_PLUS = np.array([7, 2, 3])
-_VEE_MINUS = np.array([5, 6, 1])
-
-
 class _Kinematics:
     """Everything the torque and the measurements need from one arm state (a cache value)."""
 
-    __slots__ = ("q", "v", "p", "R", "J", "ee_velocity", "ee_angular_velocity",
-                 "tau_feedforward", "M_chol", "Lambda_inv_chol")
+    __slots__ = ("q", "v", "p", "R", "J", "ee_velocity", "tau_feedforward", "M")
 
 
 class CartesianCompliantController(LeafSystem):
@@ -213,8 +207,12 @@ class CartesianCompliantController(LeafSystem):
                 raise ValueError("desired_orientation_rpy needs 3 values (roll, pitch, yaw)")
             self._R_d = RollPitchYaw(c.desired_orientation_rpy).ToRotationMatrix().matrix()
         self._use_null_space = c.posture_stiffness > 0 or c.posture_damping > 0
-        self._use_orientation = c.orientation_stiffness > 0 or c.orientation_damping > 0
-        self._use_translation = c.virtual_mass > 0
+        use_orientation = c.orientation_stiffness > 0 or c.orientation_damping > 0
+        self._gains = np.array([c.virtual_mass, c.velocity_gain, c.max_force,
+                                c.orientation_stiffness, c.orientation_damping,
+                                c.posture_stiffness, c.posture_damping,
+                                float(use_orientation), float(self._use_null_space)])
+        self._no_mass_matrix = np.eye(n)
 
     # --------------------------------------------------------------- ports
 
@@ -250,25 +248,24 @@ class CartesianCompliantController(LeafSystem):
     def _calc_kinematics(self, context, abstract_value) -> None:
         """All the state-only quantities, computed once per state on the private context."""
         x = self._state_port.Eval(context)
-        n, c = self._n, self._config
+        n = self._n
         plant, pc = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(pc, x)
         kin = _Kinematics()
         kin.q, kin.v = x[:n], x[n:]
         X_WE = self._frame.CalcPoseInWorld(pc)
         kin.p = X_WE.translation()
-        kin.R = X_WE.rotation().matrix()
+        kin.R = X_WE.rotation().matrix().ravel()
         kin.J = plant.CalcJacobianSpatialVelocity(
             pc, JacobianWrtVariable.kV, self._frame, self._origin, self._world, self._world)
-        V = kin.J @ kin.v
-        kin.ee_angular_velocity, kin.ee_velocity = V[:3], V[3:]
-        tau = -plant.CalcGravityGeneralizedForces(pc) if c.compensate_gravity else np.zeros(n)
-        if c.compensate_coriolis:
+        kin.ee_velocity = kin.J[3:] @ kin.v
+        tau = -self._damping * kin.v
+        if self._config.compensate_gravity:
+            tau -= plant.CalcGravityGeneralizedForces(pc)
+        if self._config.compensate_coriolis:
             tau += plant.CalcBiasTerm(pc)
-        tau -= self._damping * kin.v
         kin.tau_feedforward = tau
-        if self._use_null_space:
-            self._factor_for_null_space(kin)
+        kin.M = plant.CalcMassMatrix(pc) if self._use_null_space else self._no_mass_matrix
         abstract_value.set_value(kin)
 
     def _calc_measured_position(self, context, output) -> None:
@@ -289,10 +286,10 @@ class CartesianCompliantController(LeafSystem):
         """Latch the targets, start the derivative at zero, compute the first torque."""
         kin = self._kinematics.Eval(context)
         u = self._command_port.Eval(context)
-        R_d = kin.R if self._R_d is None else self._R_d
+        R_d = kin.R if self._R_d is None else self._R_d.ravel()
         q0 = kin.q if self._q0 is None else self._q0
         discrete_state.set_value(self._command_memory, np.concatenate((u, np.zeros(3))))
-        discrete_state.set_value(self._orientation_target, R_d.ravel())
+        discrete_state.set_value(self._orientation_target, R_d)
         discrete_state.set_value(self._posture_target, q0)
         discrete_state.set_value(self._torque_state,
                                  self._torque(kin, u, np.zeros(3), R_d, q0))
@@ -319,41 +316,8 @@ class CartesianCompliantController(LeafSystem):
 
     def _torque(self, kin: _Kinematics, u, a_ff, R_d, q0) -> np.ndarray:
         """The control law of the module docstring, saturated at the effort limits."""
-        c = self._config
-        tau = kin.tau_feedforward
-        if self._use_translation or self._use_orientation:
-            wrench = np.zeros(6)  # [torque; force] in world, like the rows of J
-            if self._use_translation:
-                force = c.virtual_mass * (a_ff + c.velocity_gain * (u - kin.ee_velocity))
-                norm = math.sqrt(force.dot(force))
-                wrench[3:] = force if norm <= c.max_force else force * (c.max_force / norm)
-            if self._use_orientation:
-                S = (R_d.reshape(3, 3) @ kin.R.T).ravel()
-                e_R = 0.5 * (S[_VEE_PLUS] - S[_VEE_MINUS])  # vee(skew(R_d R^T))
-                wrench[:3] = (c.orientation_stiffness * e_R
-                              - c.orientation_damping * kin.ee_angular_velocity)
-            tau = tau + kin.J.T @ wrench
-        if self._use_null_space:
-            tau0 = c.posture_stiffness * (q0 - kin.q) - c.posture_damping * kin.v
-            tau = tau + self._project_to_null_space(kin, tau0)
-        return np.minimum(np.maximum(tau, self._minus_effort), self._effort)
-
-    def _factor_for_null_space(self, kin: _Kinematics) -> None:
-        """Cholesky factors of M and of Lambda^-1 = J M^-1 J^T (LAPACK: small and fast)."""
-        M_chol, info = lapack.dpotrf(self._plant.CalcMassMatrix(self._plant_context))
-        if info != 0:
-            raise RuntimeError(f"mass matrix is not positive definite (dpotrf info={info})")
-        M_inv_JT, _ = lapack.dpotrs(M_chol, kin.J.T)
-        Lambda_inv = kin.J @ M_inv_JT
-        Lambda_inv[np.diag_indices(6)] += 1e-6  # damps the inverse near singularities
-        kin.M_chol = M_chol
-        kin.Lambda_inv_chol, info = lapack.dpotrf(Lambda_inv)
-        if info != 0:
-            raise RuntimeError(f"J M^-1 J^T is singular (dpotrf info={info})")
-
-    @staticmethod
-    def _project_to_null_space(kin: _Kinematics, tau0):
-        """N^T tau0 = tau0 - J^T Lambda J M^-1 tau0: the part that does not accelerate E."""
-        M_inv_tau0, _ = lapack.dpotrs(kin.M_chol, tau0)
-        y, _ = lapack.dpotrs(kin.Lambda_inv_chol, kin.J @ M_inv_tau0)
-        return tau0 - kin.J.T @ y
+        try:
+            return compliant_torque(kin.J, kin.M, kin.tau_feedforward, kin.R, R_d, kin.q, q0,
+                                    kin.v, u, a_ff, self._gains, self._effort)
+        except ValueError as err:       # a mass matrix that is not positive definite
+            raise RuntimeError(f"CartesianCompliantController: {err}") from None
