@@ -52,6 +52,7 @@ x = 0.18 and the coupling point the hand holds runs at z = 0.81 ... 0.845 m.
 from __future__ import annotations
 
 import argparse
+import bisect
 import functools
 import math
 from dataclasses import dataclass, field
@@ -224,51 +225,84 @@ class TrackSpec:
 
     def piece_index(self, s: float) -> int:
         """Index of the piece holding arc length s (clamped to the track)."""
-        return int(np.clip(np.searchsorted(self.piece_starts, s, side="right") - 1,
-                           0, len(self.pieces) - 1))
+        return min(max(bisect.bisect_right(self._piece_start_list, s) - 1, 0), len(self.pieces) - 1)
+
+    @functools.cached_property
+    def _piece_start_list(self) -> list[float]:
+        return [float(x) for x in self.piece_starts]
+
+    @functools.cached_property
+    def _length(self) -> float:
+        return self.length
+
+    @functools.cached_property
+    def _knot_list(self) -> list[tuple[float, float]]:
+        return [(float(a), float(h)) for a, h in self.bridge.knots()]
+
+    def _plan_floats(self, s: float) -> tuple[float, float, float, float]:
+        """(x, y, psi, kappa) of the plan view at arc length s (clamped), in plain floats: the
+        monitor evaluates it at every update."""
+        s = min(max(float(s), 0.0), self._length)
+        i = self.piece_index(s)
+        (px, py), psi0 = self._start_poses[i]
+        u = s - self._piece_start_list[i]
+        piece = self.pieces[i]
+        if isinstance(piece, LineSegment):
+            return px + u * math.cos(psi0), py + u * math.sin(psi0), psi0, 0.0
+        r = math.copysign(piece.radius, piece.angle)        # signed radius
+        psi = psi0 + u / r
+        return (px - r * math.sin(psi0) + r * math.sin(psi),
+                py + r * math.cos(psi0) - r * math.cos(psi), psi, 1.0 / r)
 
     def plan(self, s: float) -> tuple[np.ndarray, float, float]:
         """(x, y) point, heading psi and signed curvature of the plan view at arc length s."""
-        s = float(np.clip(s, 0.0, self.length))
-        i = self.piece_index(s)
-        p0, psi0 = self._start_poses[i]
-        piece = self.pieces[i]
-        point, psi = _plan_point(piece, p0, psi0, s - self.piece_starts[i])
-        kappa = 0.0 if isinstance(piece, LineSegment) else math.copysign(1.0 / piece.radius,
-                                                                           piece.angle)
-        return point, psi, kappa
+        x, y, psi, kappa = self._plan_floats(s)
+        return np.array([x, y]), psi, kappa
 
     # ---- bridge profile ----------------------------------------------------------------
 
+    def _profile(self, s: float) -> tuple[float, float]:
+        """(h(s), dh/ds): bridge height and grade (the right derivative at the knots)."""
+        k = self._knot_list
+        if not k[0][0] <= s < k[-1][0]:
+            return 0.0, 0.0
+        j = bisect.bisect_right([a for a, _ in k], s) - 1
+        (s0, h0), (s1, h1) = k[j], k[j + 1]
+        grade = (h1 - h0) / (s1 - s0)
+        return h0 + grade * (s - s0), grade
+
     def height(self, s: float) -> float:
         """Bridge height h(s) above the plain track (0 off the bridge)."""
-        k = self.bridge.knots()
-        return float(np.interp(s, k[:, 0], k[:, 1], left=0.0, right=0.0))
+        return self._profile(float(s))[0]
 
     def grade(self, s: float) -> float:
         """dh/ds (the right derivative at the knots)."""
-        k = self.bridge.knots()
-        j = np.searchsorted(k[:, 0], s, side="right") - 1
-        if j < 0 or j >= len(k) - 1:
-            return 0.0
-        return float((k[j + 1, 1] - k[j, 1]) / (k[j + 1, 0] - k[j, 0]))
+        return self._profile(float(s))[1]
 
     # ---- 3-D centreline in the track frame ----------------------------------------------
 
+    def geometry(self, s: float) -> np.ndarray:
+        """(4, 3): centreline point (rail-top centre), unit tangent t (3-D, along the grade),
+        lateral n (horizontal, to the left) and rail normal b = t x n (perpendicular to t,
+        upward) at s, track frame; one pass for the per-update needs of the monitor."""
+        x, y, psi, _ = self._plan_floats(s)
+        h, g = self._profile(min(max(float(s), 0.0), self._length))
+        c, si = math.cos(psi), math.sin(psi)
+        w = 1.0 / math.hypot(1.0, g)
+        return np.array([[x, y, self.rail_height + h],
+                         [c * w, si * w, g * w],
+                         [-si, c, 0.0],
+                         [-g * c * w, -g * si * w, w]])
+
     def position(self, s: float) -> np.ndarray:
         """Centreline point (rail-top centre) at arc length s, track frame."""
-        (x, y), _, _ = self.plan(s)
-        return np.array([x, y, self.rail_height + self.height(s)])
+        return self.geometry(s)[0]
 
     def frame(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unit tangent t (3-D, along the grade), lateral n (horizontal, to the left) and
         rail normal b = t x n (perpendicular to t, upward) at s, track frame."""
-        _, psi, _ = self.plan(s)
-        g = self.grade(s)
-        heading = np.array([math.cos(psi), math.sin(psi), 0.0])
-        t = (heading + g * _UP) / math.hypot(1.0, g)
-        n = np.array([-math.sin(psi), math.cos(psi), 0.0])
-        return t, n, np.cross(t, n)
+        _, t, n, b = self.geometry(s)
+        return t, n, b
 
     def project(self, xy: Sequence[float]) -> float:
         """Arc length of the plan-view point nearest to the (x, y) of a track-frame point."""
@@ -338,6 +372,8 @@ class RailwayTrack:
         self._R = self.X_WT.rotation().matrix()
         self._p = self.X_WT.translation()
         self._X_TW = self.X_WT.inverse()
+        self._coupling_offset = self._R @ (spec.car.coupling_height * _UP)
+        self._identity = bool(np.array_equal(self._R, np.eye(3)))
 
     @classmethod
     def from_plant(cls, plant, spec: TrackSpec = DEFAULT_TRACK,
@@ -359,17 +395,29 @@ class RailwayTrack:
     def length(self) -> float:
         return self.spec.length
 
+    def geometry(self, s: float) -> np.ndarray:
+        """(5, 3) in world: centreline point, t, n, b (see :meth:`TrackSpec.geometry`) and the
+        coupling point (where the hand grips a car that sits on the rails at s)."""
+        g = np.empty((5, 3))
+        g[:4] = self.spec.geometry(s)
+        if not self._identity:
+            g[:4] = g[:4] @ self._R.T
+        g[0] += self._p
+        g[4] = g[0] + self._coupling_offset
+        return g
+
     def position(self, s: float) -> np.ndarray:
         """World centreline point (rail-top centre) at arc length s."""
-        return self._R @ self.spec.position(s) + self._p
+        return self.geometry(s)[0]
 
     def coupling_point(self, s: float) -> np.ndarray:
         """Where the coupling (the hand's grip) is when the car sits on the rails at s."""
-        return self.position(s) + self._R @ (self.spec.car.coupling_height * _UP)
+        return self.geometry(s)[4]
 
     def frame(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World tangent, lateral (left) and rail-normal (up) unit vectors at s."""
-        return tuple(self._R @ v for v in self.spec.frame(s))
+        _, t, n, b, _ = self.geometry(s)
+        return t, n, b
 
     def tangent(self, s: float) -> np.ndarray:
         return self.frame(s)[0]

@@ -7,6 +7,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce, SpatialVelocity
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import (AddMultibodyPlant, ExternallyAppliedSpatialForce,
                                      MultibodyPlant, MultibodyPlantConfig)
@@ -16,12 +17,13 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from hsmm_drake import railway as rw
 from hsmm_drake.models import WAM_ON_TABLE_URL, make_parser, models_dir
-from hsmm_drake.systems.track_monitor import GraspCoupling, TrackMonitor, nadal_ratio
+from hsmm_drake.systems.track_monitor import (TrackMonitor, add_grasp, grasp_force_in_world,
+                                              nadal_ratio)
 
 SPEC = rw.DEFAULT_TRACK
 
 
-def _scene_plant(with_wam=False, time_step=0.0):
+def _scene_plant(with_wam=False, time_step=0.0, finalize=True):
     plant = MultibodyPlant(time_step)
     if with_wam:
         from pydrake.multibody.parsing import LoadModelDirectives
@@ -32,7 +34,8 @@ def _scene_plant(with_wam=False, time_step=0.0):
         base = rw.table_directives()
     ProcessModelDirectives(ModelDirectives(directives=base + rw.railway_directives()), plant,
                            make_parser(plant))
-    plant.Finalize()
+    if finalize:
+        plant.Finalize()
     return plant
 
 
@@ -107,6 +110,10 @@ def test_frame_and_projection(track):
         t, n, b = track.frame(s)
         assert np.allclose([t @ t, n @ n, b @ b], 1) and abs(t @ n) < 1e-12
         assert abs(n[2]) < 1e-12 and b[2] > 0.9
+        assert np.allclose(b, np.cross(t, n), atol=1e-14)
+        g = track.geometry(s)
+        assert np.array_equal(g[1:4], np.array([t, n, b])) and np.array_equal(g[0], track.position(s))
+        assert np.allclose(g[4] - g[0], [0, 0, SPEC.car.coupling_height], atol=1e-15)
         assert track.project(track.position(s)) == pytest.approx(s, abs=1e-9)
         # Sideways and vertical offsets project back to the same arc length (plan projection).
         off = track.position(s) + 0.03 * n + [0.0, 0.0, 0.05]
@@ -158,45 +165,66 @@ def test_write_track_urdf(tmp_path):
 
 # ---- grasp coupling -----------------------------------------------------------------------
 
-def test_grasp_coupling_forces_are_equal_and_opposite():
-    plant = _scene_plant(with_wam=True)
-    grasp = GraspCoupling(plant, stiffness=100.0, damping=2.0)
-    ctx = grasp.CreateDefaultContext()
+def _grasped_plant(stiffness=100.0, damping=2.0):
+    plant = _scene_plant(with_wam=True, finalize=False)
+    bushing = add_grasp(plant, stiffness=stiffness, damping=damping)
+    plant.Finalize()
+    return plant, bushing
+
+
+def _random_grasp_state(plant, seed=3):
     pc = plant.CreateDefaultContext()
-    poses = list(plant.get_body_poses_output_port().Eval(pc))
-    hand = plant.GetBodyByName("tool_plate")
-    car = plant.GetBodyByName(rw.CAR_BODY)
-    vel = [SpatialVelocity(np.zeros(3), np.zeros(3)) for _ in poses]
-    vel[int(hand.index())] = SpatialVelocity(np.zeros(3), np.array([0.1, 0.0, 0.0]))
-    vel[int(car.index())] = SpatialVelocity(np.array([0.0, 0.0, 1.0]), np.zeros(3))
-    grasp.GetInputPort("body_poses").FixValue(ctx, AbstractValue.Make(poses))
-    grasp.GetInputPort("body_spatial_velocities").FixValue(ctx, AbstractValue.Make(vel))
-    p_H = poses[int(hand.index())].translation()
-    X_C = poses[int(car.index())]
-    r_C = X_C.rotation() @ np.array([0, 0, SPEC.car.coupling_height])
-    p_C = X_C.translation() + r_C
-    v_C = np.cross([0, 0, 1.0], r_C)  # the car spins about z: the roof point does not move
-    expected = 100.0 * (p_H - p_C) + 2.0 * (np.array([0.1, 0, 0]) - v_C)
-    assert np.allclose(grasp.GetOutputPort("grasp_force").Eval(ctx), expected)
-    assert np.allclose(grasp.GetOutputPort("hand_position").Eval(ctx), p_H)
-    assert np.allclose(grasp.GetOutputPort("coupling_position").Eval(ctx), p_C)
-    forces = grasp.GetOutputPort("spatial_forces").Eval(ctx)
-    assert [f.body_index for f in forces] == [car.index(), hand.index()]
-    assert np.allclose(forces[0].F_Bq_W.translational(), expected)
-    assert np.allclose(forces[1].F_Bq_W.translational(), -expected)
-    assert np.allclose(forces[0].p_BoBq_B, [0, 0, SPEC.car.coupling_height])
-    for f in forces:
-        assert np.allclose(f.F_Bq_W.rotational(), 0)
+    rng = np.random.default_rng(seed)
+    _set_train(plant, pc, 0.4, 0.01)
+    plant.SetPositions(pc, plant.GetPositions(pc) + rng.uniform(-0.05, 0.05, plant.num_positions()))
+    plant.SetVelocities(pc, rng.uniform(-0.5, 0.5, plant.num_velocities()))
+    return pc
+
+
+def test_grasp_is_a_spring_damper_between_hand_and_coupling():
+    plant, bushing = _grasped_plant(stiffness=100.0, damping=2.0)
+    world = plant.world_frame()
+    hand, coupling = plant.GetFrameByName("tool_plate"), plant.GetFrameByName(rw.COUPLING_FRAME)
+    assert bushing.frameA().index() == hand.index() and bushing.frameC().index() == coupling.index()
+    pc = _random_grasp_state(plant)
+    p_H = plant.CalcPointsPositions(pc, hand, np.zeros(3), world).ravel()
+    p_C = plant.CalcPointsPositions(pc, coupling, np.zeros(3), world).ravel()
+    R_WA, R_WC = (f.CalcPoseInWorld(pc).rotation() for f in (hand, coupling))
+    on_car = R_WC @ bushing.CalcBushingSpatialForceOnFrameC(pc).translational()
+    on_hand = R_WA @ bushing.CalcBushingSpatialForceOnFrameA(pc).translational()
+    np.testing.assert_allclose(on_hand, -on_car, atol=1e-12)
+    np.testing.assert_allclose(grasp_force_in_world(bushing, pc), on_car, atol=1e-14)
+    # Damping on the relative velocity of the grip points, less the bushing frame's rotation
+    # (|w| |p_H - p_C| bounds that part).
+    v = plant.GetVelocities(pc)
+
+    def point_velocity(frame):
+        return plant.CalcJacobianTranslationalVelocity(
+            pc, JacobianWrtVariable.kV, frame, np.zeros(3), world, world) @ v
+    v_rel = point_velocity(hand) - point_velocity(coupling)
+    w = max(np.linalg.norm(f.CalcSpatialVelocityInWorld(pc).rotational()) for f in (hand, coupling))
+    spring = 100.0 * (p_H - p_C)
+    assert np.linalg.norm(on_car - spring - 2.0 * v_rel) <= 2.0 * w * np.linalg.norm(p_H - p_C) + 1e-12
+    # At rest it is exactly the spring.
+    plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
+    np.testing.assert_allclose(grasp_force_in_world(bushing, pc), spring, atol=1e-12)
+
+
+def test_grasp_validation():
+    plant = _scene_plant(with_wam=True, finalize=False)
     with pytest.raises(ValueError, match="hand"):
-        GraspCoupling(plant, hand="no_such_link")
+        add_grasp(plant, hand="no_such_link")
     with pytest.raises(ValueError, match="car"):
-        GraspCoupling(plant, car="railway::no_such_frame")
+        add_grasp(plant, car="railway::no_such_frame")
     with pytest.raises(ValueError, match="stiffness"):
-        GraspCoupling(plant, stiffness=0.0)
+        add_grasp(plant, stiffness=0.0)
     with pytest.raises(ValueError, match="damping"):
-        GraspCoupling(plant, damping=-1.0)
+        add_grasp(plant, damping=-1.0)
     with pytest.raises(ValueError, match="same body"):
-        GraspCoupling(plant, hand="railway::car")
+        add_grasp(plant, hand="railway::car")
+    plant.Finalize()
+    with pytest.raises(ValueError, match="before the plant is finalized"):
+        add_grasp(plant)
 
 
 # ---- monitor: load decomposition by hand --------------------------------------------------
@@ -212,8 +240,7 @@ def _monitor_context(plant, monitor, s, hand, force, lift=0.0):
     pc = plant.CreateDefaultContext()
     _set_train(plant, pc, s, lift)
     ctx = monitor.CreateDefaultContext()
-    poses = list(plant.get_body_poses_output_port().Eval(pc))
-    monitor.GetInputPort("body_poses").FixValue(ctx, AbstractValue.Make(poses))
+    monitor.GetInputPort("plant_state").FixValue(ctx, plant.GetPositionsAndVelocities(pc))
     monitor.GetInputPort("hand_position").FixValue(ctx, np.asarray(hand, float))
     monitor.GetInputPort("grasp_force").FixValue(ctx, np.asarray(force, float))
     return ctx
@@ -249,7 +276,28 @@ def test_monitor_decomposition_on_the_bridge_straight(plant, track):
     assert monitor.GetOutputPort("derailed").Eval(ctx)[0] == 0
     assert monitor.derailment(ctx) is None
     assert not monitor.HasDirectFeedthrough(0, 2)
-    assert monitor.HasDirectFeedthrough(2, 1) and not monitor.HasDirectFeedthrough(1, 1)
+    assert monitor.HasDirectFeedthrough(2, 1)      # grasp_force -> rail_load
+
+
+def test_monitor_measures_the_grasp_itself_when_given_it():
+    plant, bushing = _grasped_plant(stiffness=150.0, damping=3.0)
+    track = rw.RailwayTrack.from_plant(plant)
+    monitor = TrackMonitor(plant, track, grasp=bushing)
+    assert not monitor.HasInputPort("grasp_force") and not monitor.HasInputPort("hand_position")
+    pc = _random_grasp_state(plant, seed=5)
+    ctx = monitor.CreateDefaultContext()
+    monitor.GetInputPort("plant_state").FixValue(ctx, plant.GetPositionsAndVelocities(pc))
+    s = plant.GetPositions(pc)[plant.GetJointByName(rw.TRACK_JOINT).position_start()]
+    _, n, b = track.frame(s)
+    f = grasp_force_in_world(bushing, pc)
+    p_H = plant.CalcPointsPositions(pc, plant.GetFrameByName("tool_plate"), np.zeros(3),
+                                    plant.world_frame()).ravel()
+    d = p_H - track.coupling_point(s)
+    np.testing.assert_allclose(monitor.GetOutputPort("rail_load").Eval(ctx), [f @ n, f @ b], atol=1e-12)
+    np.testing.assert_allclose(monitor.GetOutputPort("deviation").Eval(ctx), [d @ n, d @ b], atol=1e-12)
+    other_plant, other = _grasped_plant()
+    with pytest.raises(ValueError, match="grasp"):
+        TrackMonitor(plant, track, grasp=other)
 
 
 def test_monitor_latches_derailment_with_fixed_inputs(plant, track):
@@ -281,6 +329,8 @@ def test_monitor_latches_derailment_with_fixed_inputs(plant, track):
 def test_monitor_validation(plant, track):
     with pytest.raises(ValueError, match="car"):
         TrackMonitor(plant, track, car="railway::no_such_body")
+    with pytest.raises(ValueError, match="has no joint 'track_joint'"):
+        TrackMonitor(plant, track, car="table::table")
     with pytest.raises(ValueError, match="limit"):
         TrackMonitor(plant, track, limit_ratio=0.0)
     with pytest.raises(ValueError, match="limit"):
@@ -351,7 +401,7 @@ def _pull(duration, s0=0.0, terminate=False, **puller):
                     hand.GetInputPort("body_spatial_velocities"))
     builder.Connect(hand.GetOutputPort("spatial_forces"),
                     plant.get_applied_spatial_force_input_port())
-    builder.Connect(plant.get_body_poses_output_port(), monitor.GetInputPort("body_poses"))
+    builder.Connect(plant.get_state_output_port(), monitor.GetInputPort("plant_state"))
     builder.Connect(hand.GetOutputPort("grasp_force"), monitor.GetInputPort("grasp_force"))
     log = LogVectorOutput(plant.get_state_output_port(), builder, 0.01)
     diagram = builder.Build()
