@@ -13,7 +13,10 @@ import warnings
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem
 
 from hsmm_drake.scenes.railway_task import (GRASP_FRAME, MARKER, RailwayConfig, RailwayRig, learn,
                                             railway_scenario, run_railway, start_positions,
@@ -56,19 +59,29 @@ def test_start_pose_puts_the_tip_on_the_coupling():
     assert len(start_positions()) == 7
 
 
+class _NoForce(LeafSystem):
+    """A force source that reads the plant's state and pushes nothing."""
+
+    def __init__(self, plant):
+        super().__init__()
+        self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            lambda context, output: output.set_value([]))
+
+
 def test_extra_force_sources_are_merged_with_the_perturbation(config):
     rig = RailwayRig(config)
     extra = []
 
     def sources(builder, plant):
-        extra.extend(rig.force_sources(builder, plant))
-        from hsmm_drake.systems.track_monitor import GraspCoupling
-        extra.append(GraspCoupling(plant, hand=GRASP_FRAME, stiffness=1.0))   # not added: the builder adds it
+        extra.append(builder.AddSystem(_NoForce(plant)))
+        extra.append(_NoForce(plant))          # not added: the builder adds it
         return extra
 
     built = build_wam_diagram(railway_scenario([hold(0.01, 0.02)]), extra_force_sources=sources,
-                              add_monitors=rig.monitors)
-    assert built.force_sources == extra and set(built.monitors) >= {"track", "grasp", "train_log"}
+                              **rig.hooks())
+    assert built.force_sources == extra and set(built.monitors) >= {"track", "train_log"}
     names = {s.get_name(): s for s in built.diagram.GetSystems()}
     assert names["force_multiplexer"].num_input_ports() == 3      # perturbation + 2 sources
     built.simulate(0.05)

@@ -1,7 +1,7 @@
 """The model railway task (Sec. IV, Fig. 3 bottom): the WAM guides a train over a bridge.
 
 Space matters here: the hand holds the train's coupling through a compliant grasp
-(:class:`~hsmm_drake.systems.track_monitor.GraspCoupling`), so wherever the arm goes the train is
+(:func:`~hsmm_drake.systems.track_monitor.add_grasp`), so wherever the arm goes the train is
 pulled. After a person holds the arm, the GMM weighting (w1 = 1, w2 = 0) resumes from where the
 arm was stopped and keeps the path: the train stays on its track and arrives late by the hold.
 The tHSMM weighting (w1 = 0, w2 = 1) has moved on during the hold: the arm executes the later
@@ -15,7 +15,7 @@ Setup (numbers in :class:`RailwayConfig` and in :mod:`hsmm_drake.railway`):
   (0.951 m, two 90 deg curves of radius 0.15 m, a 35 mm bridge on the straight between them);
 - the grasp acts at the controlled point ``pusher::tip`` (the ball centre), so the arm is
   controlled, demonstrated, perturbed and measured at the point that holds the train; its
-  spring (150 N/m, 3 N s/m, the GraspCoupling defaults) lets the level train derail under a
+  spring (150 N/m, 3 N s/m, the add_grasp defaults) lets the level train derail under a
   lateral stretch of 22 mm (3.30 N), less when the hand also lifts it, more when it presses down;
 - the arm starts with the tip on the coupling at s = 0 (joint positions by a small IK,
   :func:`start_positions`), so the grasp starts unstretched;
@@ -38,12 +38,13 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Rgba, Sphere
 from pydrake.math import RigidTransform
+from pydrake.multibody.tree import LinearBushingRollPitchYaw
 from pydrake.systems.primitives import LogVectorOutput
 
 from ..railway import DEFAULT_TRACK, MODEL_NAME, RailwayTrack, default_railway, railway_directives
 from ..systems.bank import LinearSystemBank
 from ..systems.teacher import KinestheticTeacher, TeacherPath
-from ..systems.track_monitor import GraspCoupling, TrackMonitor
+from ..systems.track_monitor import TrackMonitor, add_grasp
 from .robot_task import WEIGHTINGS, RobotSkill, hold, learn_skill, weighter_for
 from .wam import WamScenario, build_wam_diagram, scene_directives
 
@@ -160,69 +161,39 @@ def track() -> RailwayTrack:
     return default_railway()
 
 
-class _MemoTrack(RailwayTrack):
-    """The same centreline, remembering its last projection, frame and coupling point.
-
-    The monitor asks for the car's arc length and frame several times per update with the same
-    car position (for the deviation, the rail load and the wheel load); the answers are exact
-    repeats, so the last ones are kept (returned arrays are shared: read them, do not modify).
-    """
-
-    def __init__(self, spec=DEFAULT_TRACK, X_WT=None):
-        super().__init__(spec, X_WT)
-        self._memo = {}
-
-    def _remember(self, what, key, compute):
-        hit = self._memo.get(what)
-        if hit is not None and hit[0] == key:
-            return hit[1]
-        value = compute()
-        self._memo[what] = (key, value)
-        return value
-
-    def project(self, p_W):
-        key = tuple(float(x) for x in p_W)
-        return self._remember("project", key, lambda: super(_MemoTrack, self).project(p_W))
-
-    def frame(self, s):
-        return self._remember("frame", float(s), lambda: super(_MemoTrack, self).frame(s))
-
-    def coupling_point(self, s):
-        return self._remember("coupling", float(s), lambda: super(_MemoTrack, self).coupling_point(s))
-
-
 class RailwayRig:
-    """The grasp and the monitor of one diagram, as the two hooks of ``build_wam_diagram``.
+    """The grasp and the monitor of one diagram, as two hooks of ``build_wam_diagram``.
 
-    ``force_sources`` (the ``extra_force_sources`` hook) adds the :class:`GraspCoupling` of the
-    tip and the car; ``monitors`` (the ``add_monitors`` hook, called after it) adds the
-    :class:`TrackMonitor` fed by the plant's body poses and the grasp's force and hand position,
-    and a log of the train's joint state [s, lift, s_dot, lift_dot]. Use one rig per diagram.
+    ``add_grasp`` (the ``add_to_plant`` hook) adds the grasp bushing between the tip and the
+    car's coupling (:func:`~hsmm_drake.systems.track_monitor.add_grasp`); ``monitors`` (the
+    ``add_monitors`` hook) adds the :class:`TrackMonitor`, which reads the plant's state and the
+    grasp, and a log of the train's joint state [s, lift, s_dot, lift_dot]. Use one rig per
+    diagram.
     """
 
     def __init__(self, config: RailwayConfig, control_period: float = 0.002, log_period: float = 0.01):
         self.config, self.control_period, self.log_period = config, control_period, log_period
-        self.grasp: GraspCoupling | None = None
+        self.grasp: LinearBushingRollPitchYaw | None = None
 
-    def force_sources(self, builder, plant) -> list:
-        self.grasp = builder.AddNamedSystem("grasp", GraspCoupling(
-            plant, hand=GRASP_FRAME, stiffness=self.config.grasp_stiffness,
-            damping=self.config.grasp_damping))
-        return [self.grasp]
+    def add_grasp(self, plant) -> None:
+        self.grasp = add_grasp(plant, hand=GRASP_FRAME, stiffness=self.config.grasp_stiffness,
+                               damping=self.config.grasp_damping)
+
+    def hooks(self) -> dict:
+        """The keyword arguments of ``build_wam_diagram`` that install the rig."""
+        return {"add_to_plant": self.add_grasp, "add_monitors": self.monitors}
 
     def monitors(self, builder, plant) -> dict:
         if self.grasp is None:
-            raise RuntimeError("RailwayRig.monitors needs the grasp: pass force_sources as "
-                               "extra_force_sources to the same build_wam_diagram call")
+            raise RuntimeError("RailwayRig.monitors needs the grasp: pass add_grasp as "
+                               "add_to_plant to the same build_wam_diagram call")
         monitor = builder.AddNamedSystem("track_monitor", TrackMonitor(
-            plant, _MemoTrack.from_plant(plant), period=self.control_period))
-        builder.Connect(plant.get_body_poses_output_port(), monitor.GetInputPort("body_poses"))
-        builder.Connect(self.grasp.GetOutputPort("grasp_force"), monitor.GetInputPort("grasp_force"))
-        builder.Connect(self.grasp.GetOutputPort("hand_position"), monitor.GetInputPort("hand_position"))
+            plant, RailwayTrack.from_plant(plant), period=self.control_period, grasp=self.grasp))
+        builder.Connect(plant.get_state_output_port(), monitor.GetInputPort("plant_state"))
         train = plant.GetModelInstanceByName(MODEL_NAME)
         train_log = LogVectorOutput(plant.get_state_output_port(train), builder, self.log_period)
         train_log.set_name("train_log")
-        return {"track": monitor, "grasp": self.grasp, "train_log": train_log}
+        return {"track": monitor, "train_log": train_log}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -244,7 +215,7 @@ def record_demonstrations(config: RailwayConfig):
     scenario = railway_scenario()
     rig = RailwayRig(config, scenario.control_period)
     teacher = KinestheticTeacher(teacher_path(config), seed=config.seed)
-    return teacher.record(scenario, config.n_demos, extra_force_sources=rig.force_sources)
+    return teacher.record(scenario, config.n_demos, add_to_plant=rig.add_grasp)
 
 
 def learn(config: RailwayConfig, raw_demos=None, control_period=None) -> RobotSkill:
@@ -289,9 +260,8 @@ def build_railway_diagram(skill: RobotSkill, config: RailwayConfig, weighting: s
     scenario = railway_scenario(perturbations)
     rig = RailwayRig(config, scenario.control_period)
     return build_wam_diagram(scenario, weighter=weighter_for(skill, w1, w2),
-                             bank=LinearSystemBank.from_systems(skill.systems),
-                             extra_force_sources=rig.force_sources, add_monitors=rig.monitors,
-                             meshcat=meshcat)
+                             bank=LinearSystemBank.from_systems(skill.systems), meshcat=meshcat,
+                             **rig.hooks())
 
 
 def run_railway(skill: RobotSkill, config: RailwayConfig, weighting: str, hold_start=None,

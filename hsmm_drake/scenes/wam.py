@@ -223,7 +223,8 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
                       bank: SystemOrFactory | None = None, hand: SystemOrFactory | None = None,
                       meshcat: Meshcat | None = None, log_details: bool = False,
                       add_monitors: Callable | None = None,
-                      extra_force_sources: Callable | None = None) -> WamDiagram:
+                      extra_force_sources: Callable | None = None,
+                      add_to_plant: Callable | None = None) -> WamDiagram:
     """Builds the WAM diagram of ``scenario``.
 
     Args:
@@ -242,11 +243,15 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
             ``WamDiagram.monitors``. With a weighter, its weights are logged in ``weights_log``.
             It is called after ``extra_force_sources``.
         extra_force_sources: ``f(builder, plant) -> list[System]`` of further spatial-force
-            sources (e.g. a grasp coupling the hand to an object), each with inputs
-            ``body_poses`` and ``body_spatial_velocities`` and output ``spatial_forces``; they
-            are added to the builder unless ``f`` already did, wired like the perturbation and
-            the hand, and all sources are merged by an ``ExternallyAppliedSpatialForceMultiplexer``.
+            sources (e.g. a grasp coupling the hand to an object), each with output
+            ``spatial_forces`` and inputs ``body_poses`` and ``body_spatial_velocities`` or
+            ``plant_state`` (the plant's full state); they are added to the builder unless ``f``
+            already did, those inputs are wired to the plant, and all sources are merged by an
+            ``ExternallyAppliedSpatialForceMultiplexer``.
             They are kept in ``WamDiagram.force_sources``.
+        add_to_plant: ``f(plant)`` called after the scene's models are loaded and before the
+            plant is finalized, to add what only a plant under construction takes (force
+            elements such as a grasp's bushing, constraints).
     The velocity systems may also be given as factories (callables without arguments).
     """
     _check_scenario(scenario)
@@ -262,6 +267,8 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
                                make_parser(plant))
     except RuntimeError as err:
         raise ValueError(f"cannot build the scene of {scenario.model_file!r}: {err}") from None
+    if add_to_plant is not None:
+        add_to_plant(plant)
     plant.Finalize()
     if not plant.HasModelInstanceNamed(scenario.arm_model):
         raise ValueError(f"the scene has no arm model instance {scenario.arm_model!r}")
@@ -322,14 +329,18 @@ def build_wam_diagram(scenario: WamScenario, *, velocity_field: SystemOrFactory 
                 raise ValueError(f"extra_force_sources returned {source!r}, not a Drake System")
             if not any(source is p for p in present):
                 builder.AddSystem(source)
-            for kind, name in (("input", "body_poses"), ("input", "body_spatial_velocities"),
-                               ("output", "spatial_forces")):
-                _port(source, kind, name, None, f"extra force source {i}")
+            _port(source, "output", "spatial_forces", None, f"extra force source {i}")
+            if not source.HasInputPort("plant_state"):
+                for name in ("body_poses", "body_spatial_velocities"):
+                    _port(source, "input", name, None, f"extra force source {i}")
         force_sources += extra
+    plant_outputs = {"body_poses": plant.get_body_poses_output_port(),
+                     "body_spatial_velocities": plant.get_body_spatial_velocities_output_port(),
+                     "plant_state": plant.get_state_output_port()}
     for source in force_sources:
-        builder.Connect(plant.get_body_poses_output_port(), source.GetInputPort("body_poses"))
-        builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                        source.GetInputPort("body_spatial_velocities"))
+        for name, output in plant_outputs.items():
+            if source.HasInputPort(name):
+                builder.Connect(output, source.GetInputPort(name))
     if len(force_sources) == 1:
         builder.Connect(force_sources[0].GetOutputPort("spatial_forces"),
                         plant.get_applied_spatial_force_input_port())

@@ -275,10 +275,16 @@ class CartesianCompliantController(LeafSystem):
         output.SetFromVector(self._kinematics.Eval(context).ee_velocity)
 
     def _differentiate(self, u, memory):
-        """(a_f, a_ff): the filtered numerical derivative of u and its clipped value."""
-        a_prev = memory[3:]
-        a_f = a_prev + self._beta * ((u - memory[:3]) * self._inv_h - a_prev)
-        norm = math.sqrt(a_f.dot(a_f))
+        """(a_f, a_ff): the filtered numerical derivative of u and its clipped value.
+        Plain floats: for 3-vectors they are several times faster than numpy."""
+        p0, p1, p2, a0, a1, a2 = memory.tolist()      # [u_{n-1}; a_f,n-1]
+        beta, inv_h = self._beta, self._inv_h
+        v0, v1, v2 = u.tolist()
+        a0 += beta * ((v0 - p0) * inv_h - a0)
+        a1 += beta * ((v1 - p1) * inv_h - a1)
+        a2 += beta * ((v2 - p2) * inv_h - a2)
+        norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        a_f = np.array((a0, a1, a2))
         a_max = self._config.max_acceleration
         return a_f, (a_f if norm <= a_max else a_f * (a_max / norm))
 

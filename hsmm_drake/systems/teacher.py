@@ -217,12 +217,12 @@ class KinestheticTeacher:
         scale = 1.0 + p.timing_noise * np.clip(rng.standard_normal(len(durations)), -3, 3)
         return np.cumsum(durations * scale), points
 
-    def record(self, scenario, n_demos: int = 2,
-               extra_force_sources=None) -> tuple[list[np.ndarray], float]:
+    def record(self, scenario, n_demos: int = 2, extra_force_sources=None,
+               add_to_plant=None) -> tuple[list[np.ndarray], float]:
         """Runs ``n_demos`` demonstrations in the scene of ``scenario`` (a ``WamScenario``;
         its perturbations are ignored). Returns (list of (N_m, 3) arrays, sample period).
-        ``extra_force_sources`` is passed to ``build_wam_diagram`` (e.g. a grasp holding an
-        object the teacher moves with the arm)."""
+        ``extra_force_sources`` and ``add_to_plant`` are passed to ``build_wam_diagram`` (e.g.
+        a grasp holding an object the teacher moves with the arm)."""
         from hsmm_drake.scenes.wam import build_wam_diagram  # scenes build on systems: late
 
         if n_demos < 1:
@@ -230,7 +230,7 @@ class KinestheticTeacher:
         scenario = replace(scenario, perturbations=[])
         built = build_wam_diagram(scenario, hand=lambda plant: GuidingHand(
             plant, scenario.end_effector_frame, **self.hand_gains),
-            extra_force_sources=extra_force_sources)
+            extra_force_sources=extra_force_sources, add_to_plant=add_to_plant)
         hand, plant = built.hand, built.plant
         frame = find_frame(plant, scenario.end_effector_frame)
         rng = np.random.default_rng(self.seed)

@@ -1,12 +1,18 @@
 """The hand's grip on the model train, and the judge of whether the train stays on its rails.
 
-:class:`GraspCoupling` is the compliant grasp of the railway task: the end effector holds the
-car's ``coupling`` point (its roof centre) through an isotropic spring-damper
+:func:`add_grasp` gives the railway task its compliant grasp: the end effector holds the car's
+``coupling`` point (its roof centre) through an isotropic spring-damper, a Drake
+``LinearBushingRollPitchYaw`` between the hand frame H and the coupling frame C with force
+stiffness k and damping c on all three axes and no torque terms:
 
-    f = k (p_H - p_C) + c (v_H - v_C)        (force on the car at C; -f on the hand at H),
+    f = k (p_H - p_C) + c (rate of p_H - p_C seen from the bushing frame)   (force on the car),
 
-emitted as a pair of equal and opposite ``ExternallyAppliedSpatialForce`` s (no free length is
-needed, unlike ``LinearSpringDamper``, and the force is available to the monitor).
+and -f on the hand, both acting at the point midway between H and C. The rate is the relative
+velocity of H and C less the part due to the rotation of the bushing frame (the average of
+the two frames' rotations); for the centimetre stretches of the task that part is a few
+hundredths of a newton. A force element of the plant costs the simulation nothing measurable,
+where the same spring as a Python force source cost 40 us of a 2 ms step
+(tests/benchmarks/bench_railway.py).
 
 :class:`TrackMonitor` measures, at the car's arc length s on the centreline (see
 :mod:`hsmm_drake.railway`; t the tangent, n the horizontal normal to the left, b = t x n the
@@ -52,10 +58,9 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
-from pydrake.multibody.math import SpatialForce, SpatialVelocity
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
-from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import LinearBushingRollPitchYaw
+from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
 from hsmm_drake.models import find_frame
 from hsmm_drake.railway import (CAR_BODY, COUPLING_FRAME, MODEL_NAME, TRACK_JOINT,
@@ -73,100 +78,39 @@ def _frame(plant: MultibodyPlant, name: str, what: str):
         raise ValueError(f"{what}: unknown body or frame {name!r} ({err})") from None
 
 
-class GraspCoupling(LeafSystem):
-    """A hand holding the train car through a spring-damper (see the module docstring).
+def add_grasp(plant: MultibodyPlant, hand: str = DEFAULT_HAND,
+              car: str = f"{MODEL_NAME}::{COUPLING_FRAME}", stiffness: float = 150.0,
+              damping: float = 3.0) -> LinearBushingRollPitchYaw:
+    """Adds the grasp (see the module docstring) to ``plant`` before it is finalized.
 
-    Input ports: ``body_poses``, ``body_spatial_velocities`` (the plant's outputs).
-    Output ports: ``spatial_forces`` (list of two ``ExternallyAppliedSpatialForce``: f on the
-    car at the coupling point, -f on the hand body at the hand point), ``grasp_force`` (3, f in
-    world), ``hand_position`` (3, world), ``coupling_position`` (3, world).
+    Args:
+        plant: the scene plant, not finalized yet.
+        hand: frame (scoped ``model::name`` or unique name) the hand grips with.
+        car: frame of the car where it is held (default its ``coupling`` frame).
+        stiffness: k (N/m), > 0.
+        damping: c (N s/m), >= 0.
+    Returns the bushing (frame A = hand, frame C = car); give it to :class:`TrackMonitor`.
     """
+    if not (np.isfinite(stiffness) and stiffness > 0):
+        raise ValueError(f"stiffness must be positive, got {stiffness}")
+    if not (np.isfinite(damping) and damping >= 0):
+        raise ValueError(f"damping must be non-negative, got {damping}")
+    if plant.is_finalized():
+        raise ValueError("plant: add the grasp before the plant is finalized "
+                         "(build_wam_diagram's add_to_plant hook)")
+    hand_frame = _frame(plant, hand, "hand")
+    car_frame = _frame(plant, car, "car")
+    if hand_frame.body().index() == car_frame.body().index():
+        raise ValueError(f"hand {hand!r} and car {car!r} are on the same body")
+    zero = np.zeros(3)
+    return plant.AddForceElement(LinearBushingRollPitchYaw(
+        hand_frame, car_frame, zero, zero, np.full(3, float(stiffness)), np.full(3, float(damping))))
 
-    def __init__(self, plant: MultibodyPlant, hand: str = DEFAULT_HAND,
-                 car: str = f"{MODEL_NAME}::{COUPLING_FRAME}", stiffness: float = 150.0,
-                 damping: float = 3.0):
-        """
-        Args:
-            plant: the finalized scene plant.
-            hand: body or frame (scoped ``model::name`` or unique name) the hand grips with;
-                the force acts at its origin.
-            car: body or frame of the car where it is held (default its ``coupling`` frame).
-            stiffness: k (N/m), > 0.
-            damping: c (N s/m), >= 0.
-        """
-        super().__init__()
-        if not (np.isfinite(stiffness) and stiffness > 0):
-            raise ValueError(f"stiffness must be positive, got {stiffness}")
-        if not (np.isfinite(damping) and damping >= 0):
-            raise ValueError(f"damping must be non-negative, got {damping}")
-        hand_frame = _frame(plant, hand, "hand")
-        car_frame = _frame(plant, car, "car")
-        if hand_frame.body().index() == car_frame.body().index():
-            raise ValueError(f"hand {hand!r} and car {car!r} are on the same body")
-        self._k, self._c = float(stiffness), float(damping)
-        self._hand_body, self._car_body = hand_frame.body(), car_frame.body()
-        self._p_hand = hand_frame.GetFixedPoseInBodyFrame().translation().copy()
-        self._p_car = car_frame.GetFixedPoseInBodyFrame().translation().copy()
 
-        self._poses = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()]))
-        self._velocities = self.DeclareAbstractInputPort(
-            "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()]))
-        both = {self.input_port_ticket(self._poses.get_index()),
-                self.input_port_ticket(self._velocities.get_index())}
-        poses = {self.input_port_ticket(self._poses.get_index())}
-        self.DeclareAbstractOutputPort(
-            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc_spatial_forces, prerequisites_of_calc=both)
-        self.DeclareVectorOutputPort("grasp_force", 3, self._calc_grasp_force,
-                                     prerequisites_of_calc=both)
-        self.DeclareVectorOutputPort(
-            "hand_position", 3,
-            lambda ctx, out: out.SetFromVector(self._points(ctx)[0]),
-            prerequisites_of_calc=poses)
-        self.DeclareVectorOutputPort(
-            "coupling_position", 3,
-            lambda ctx, out: out.SetFromVector(self._points(ctx)[1]),
-            prerequisites_of_calc=poses)
-
-    @property
-    def stiffness(self) -> float:
-        return self._k
-
-    @property
-    def damping(self) -> float:
-        return self._c
-
-    def _points(self, context):
-        poses = self._poses.Eval(context)
-        X_H = poses[int(self._hand_body.index())]
-        X_C = poses[int(self._car_body.index())]
-        return X_H @ self._p_hand, X_C @ self._p_car, X_H, X_C
-
-    def force(self, context) -> np.ndarray:
-        """f (3,): the force of the hand on the car, world frame."""
-        p_H, p_C, X_H, X_C = self._points(context)
-        V = self._velocities.Eval(context)
-        V_H, V_C = V[int(self._hand_body.index())], V[int(self._car_body.index())]
-        # Velocities of the grip points: v_Bo + w x (R p_BoQ).
-        v_H = V_H.translational() + np.cross(V_H.rotational(), X_H.rotation() @ self._p_hand)
-        v_C = V_C.translational() + np.cross(V_C.rotational(), X_C.rotation() @ self._p_car)
-        return self._k * (p_H - p_C) + self._c * (v_H - v_C)
-
-    def _calc_grasp_force(self, context, output):
-        output.SetFromVector(self.force(context))
-
-    def _calc_spatial_forces(self, context, output):
-        f = self.force(context)
-        on_car = ExternallyAppliedSpatialForce()
-        on_car.body_index = self._car_body.index()
-        on_car.p_BoBq_B = self._p_car
-        on_car.F_Bq_W = SpatialForce(np.zeros(3), f)
-        on_hand = ExternallyAppliedSpatialForce()
-        on_hand.body_index = self._hand_body.index()
-        on_hand.p_BoBq_B = self._p_hand
-        on_hand.F_Bq_W = SpatialForce(np.zeros(3), -f)
-        output.set_value([on_car, on_hand])
+def grasp_force_in_world(grasp: LinearBushingRollPitchYaw, plant_context) -> np.ndarray:
+    """f (3,): the grasp's force on the car, world frame (Drake gives it in the car's frame C)."""
+    R_WC = grasp.frameC().CalcRotationMatrixInWorld(plant_context).matrix()
+    return R_WC @ grasp.CalcBushingSpatialForceOnFrameC(plant_context).translational()
 
 
 def nadal_ratio(flange_angle: float, friction: float) -> float:
@@ -183,11 +127,13 @@ class TrackMonitor(LeafSystem):
     """Deviation of the hand from the track, rail loads of the grasp, and derailment.
 
     Input ports:
-        ``body_poses``: the plant's body poses (for the car's position, hence s).
-        ``hand_position`` (3): the hand's grip point, world (e.g. ``GraspCoupling``'s
-            ``hand_position``); optional: unconnected, ``deviation`` is NaN.
-        ``grasp_force`` (3): the grasp's force on the car, world (``GraspCoupling``'s
-            ``grasp_force``); optional: unconnected, it is zero.
+        ``plant_state``: the plant's full state [q; v]; s is the position of the car's track
+            joint (``railway::track_joint``).
+        ``hand_position`` (3), only without ``grasp``: the hand's grip point, world;
+            optional: unconnected, ``deviation`` is NaN.
+        ``grasp_force`` (3), only without ``grasp``: the grasp's force on the car, world;
+            optional: unconnected, it is zero.
+        With ``grasp`` (the railway task), both are measured from ``plant_state``.
     Output ports:
         ``deviation`` (2): [lateral, vertical] offset (m) of the hand from the coupling path.
         ``rail_load`` (2): [lateral, lift] (N) load of the grasp across the rails.
@@ -199,7 +145,8 @@ class TrackMonitor(LeafSystem):
                  car: str = f"{MODEL_NAME}::{CAR_BODY}",
                  flange_angle: float = math.radians(65.0), friction: float = 0.3,
                  limit_ratio: float | None = None, min_duration: float = 0.01,
-                 period: float = 0.002, terminate_on_derailment: bool = False):
+                 period: float = 0.002, terminate_on_derailment: bool = False,
+                 grasp: LinearBushingRollPitchYaw | None = None):
         """
         Args:
             plant: the finalized scene plant holding the railway.
@@ -212,6 +159,9 @@ class TrackMonitor(LeafSystem):
             min_duration: how long (s, >= 0) the limit must be exceeded to derail.
             period: update period (s, > 0); use the plant's time step.
             terminate_on_derailment: end the simulation at the first derailment.
+            grasp: the bushing of :func:`add_grasp` in ``plant``: the monitor then measures the
+                hand position (the bushing's frame A) and the grasp force on the car itself,
+                from ``plant_state``, and has no ``hand_position`` / ``grasp_force`` inputs.
         """
         super().__init__()
         if not (0.0 < flange_angle < math.pi / 2):
@@ -228,12 +178,15 @@ class TrackMonitor(LeafSystem):
             raise ValueError(f"period must be positive, got {period}")
         self._car = _frame(plant, car, "car").body()
         self._track = track if track is not None else RailwayTrack.from_plant(plant)
-        mass = self._car.default_mass()
         instance = self._car.model_instance()
-        if plant.HasJointNamed(TRACK_JOINT, instance):
-            joint = plant.GetJointByName(TRACK_JOINT, instance)
-            mass = sum(plant.get_body(b).default_mass()
-                       for b in plant.GetBodiesKinematicallyAffectedBy([joint.index()]))
+        if not plant.HasJointNamed(TRACK_JOINT, instance):
+            raise ValueError(f"car {car!r}: its model instance "
+                             f"{plant.GetModelInstanceName(instance)!r} has no joint "
+                             f"{TRACK_JOINT!r} that carries it along the track")
+        joint = plant.GetJointByName(TRACK_JOINT, instance)
+        self._s_index = joint.position_start()
+        mass = sum(plant.get_body(b).default_mass()
+                   for b in plant.GetBodiesKinematicallyAffectedBy([joint.index()]))
         g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
         if not mass * g > 0:
             raise ValueError(f"the train's weight must be positive, got {mass} kg x {g} m/s^2")
@@ -244,24 +197,37 @@ class TrackMonitor(LeafSystem):
         self._coupling_height = self._track.spec.car.coupling_height
         self._up = self._track.X_WT.rotation().matrix() @ np.array([0.0, 0.0, 1.0])
 
-        self._poses = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()]))
-        self._hand = self.DeclareVectorInputPort("hand_position", 3)
-        self._force = self.DeclareVectorInputPort("grasp_force", 3)
+        self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        prerequisites = {self.input_port_ticket(self._state.get_index())}
+        self._grasp = grasp
+        if grasp is None:
+            self._hand = self.DeclareVectorInputPort("hand_position", 3)
+            self._force = self.DeclareVectorInputPort("grasp_force", 3)
+            prerequisites |= {self.input_port_ticket(self._hand.get_index()),
+                              self.input_port_ticket(self._force.get_index())}
+        else:
+            if not isinstance(grasp, LinearBushingRollPitchYaw) or \
+                    grasp.GetParentPlant() is not plant:
+                raise ValueError("grasp: expected the LinearBushingRollPitchYaw that add_grasp "
+                                 "added to this plant")
+            self._plant, self._plant_context = plant, plant.CreateDefaultContext()
+            self._hand_frame = grasp.frameA()
+        self._measured = self.DeclareCacheEntry(
+            "measurements", ValueProducer(allocate=AbstractValue.Make(()).Clone,
+                                          calc=self._calc_measurements),
+            prerequisites_of_calc=prerequisites)
         self._derailed = self.DeclareDiscreteState(1)
         record = np.zeros(10)
         record[[_T, _S, _PX, _PY, _PZ, _ONSET]] = np.nan
         self._record = self.DeclareDiscreteState(record)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        ticket = self.input_port_ticket
+        measured = {self._measured.ticket()}
         self.DeclareVectorOutputPort(
-            "deviation", 2, lambda ctx, out: out.SetFromVector(self._deviation(ctx)),
-            prerequisites_of_calc={ticket(self._poses.get_index()),
-                                   ticket(self._hand.get_index())})
+            "deviation", 2, lambda ctx, out: out.SetFromVector(self._measured.Eval(ctx)[2]),
+            prerequisites_of_calc=measured)
         self.DeclareVectorOutputPort(
-            "rail_load", 2, lambda ctx, out: out.SetFromVector(self._rail_load(ctx)),
-            prerequisites_of_calc={ticket(self._poses.get_index()),
-                                   ticket(self._force.get_index())})
+            "rail_load", 2, lambda ctx, out: out.SetFromVector(self._measured.Eval(ctx)[3]),
+            prerequisites_of_calc=measured)
         self.DeclareStateOutputPort("derailed", self._derailed)
 
     # ---- parameters ---------------------------------------------------------------------
@@ -292,55 +258,56 @@ class TrackMonitor(LeafSystem):
 
     # ---- evaluation ---------------------------------------------------------------------
 
-    def _car_state(self, context):
-        p_car = self._poses.Eval(context)[int(self._car.index())].translation()
-        s = self._track.project(p_car)
-        return s, self._track.frame(s)
+    def _hand_and_force(self, context):
+        """(p_H or None, f): the hand's grip point and the grasp's force on the car, world."""
+        if self._grasp is not None:
+            pc = self._plant_context
+            self._plant.SetPositionsAndVelocities(pc, self._state.Eval(context))
+            return (self._hand_frame.CalcPoseInWorld(pc).translation(),
+                    grasp_force_in_world(self._grasp, pc))
+        hand = self._hand.Eval(context) if self._hand.HasValue(context) else None
+        force = self._force.Eval(context) if self._force.HasValue(context) else np.zeros(3)
+        return hand, force
 
-    def _deviation(self, context) -> np.ndarray:
-        if not self._hand.HasValue(context):
-            return np.full(2, np.nan)
-        s, (_, n, b) = self._car_state(context)
-        d = self._hand.Eval(context) - self._track.coupling_point(s)
-        return np.array([d @ n, d @ b])
+    def _calc_measurements(self, context, value):
+        """(s, b, deviation, rail load): everything the outputs and the update need, once per
+        input change; deviation is NaN without a hand position."""
+        s = float(self._state.Eval(context)[self._s_index])
+        _, _, n, b, q = self._track.geometry(s)
+        hand, f = self._hand_and_force(context)
+        nb = np.array((n, b))
+        deviation = np.full(2, np.nan) if hand is None else nb @ (hand - q)
+        value.set_value((s, b, deviation, nb @ f))
 
-    def _rail_load(self, context) -> np.ndarray:
-        if not self._force.HasValue(context):
-            return np.zeros(2)
-        _, (_, n, b) = self._car_state(context)
-        f = self._force.Eval(context)
-        return np.array([f @ n, f @ b])
-
-    def _violated(self, s: float, load: np.ndarray) -> bool:
-        V = self.wheel_load(load[1], s)
+    def _violated(self, load, b) -> bool:
+        V = self._weight * float(self._up @ b) - load[1]      # wheel_load(lift, s)
         return bool(V <= 0.0 or abs(load[0]) > self._ratio * V)
 
     def _update(self, context, discrete_state):
-        record = context.get_discrete_state(self._record).get_value().copy()
+        s, b, dev, load = self._measured.Eval(context)
+        record = context.get_discrete_state(self._record).get_value().tolist()
         derailed = context.get_discrete_state(self._derailed).get_value()[0] > 0.5
-        s, _ = self._car_state(context)
-        load = self._rail_load(context)
-        dev = self._deviation(context)
-        if np.all(np.isfinite(dev)):
-            record[_MAX_DLAT] = max(record[_MAX_DLAT], abs(dev[0]))
-            record[_MAX_DVERT] = max(record[_MAX_DVERT], abs(dev[1]))
-        record[_MAX_LAT] = max(record[_MAX_LAT], abs(load[0]))
-        record[_MAX_LIFT] = max(record[_MAX_LIFT], load[1])
-        t = context.get_time()
+        lateral, lift = float(load[0]), float(load[1])
+        if not math.isnan(dev[0]):
+            record[_MAX_DLAT] = max(record[_MAX_DLAT], abs(float(dev[0])))
+            record[_MAX_DVERT] = max(record[_MAX_DVERT], abs(float(dev[1])))
+        record[_MAX_LAT] = max(record[_MAX_LAT], abs(lateral))
+        record[_MAX_LIFT] = max(record[_MAX_LIFT], lift)
         status = EventStatus.Succeeded()
         if not derailed:
-            if self._violated(s, load):
-                if np.isnan(record[_ONSET]):
+            if self._violated(load, b):
+                t = context.get_time()
+                if math.isnan(record[_ONSET]):
                     record[_ONSET] = t
                 if t - record[_ONSET] >= self._min_duration - 1e-9:
                     record[_T], record[_S] = t, s
-                    record[[_PX, _PY, _PZ]] = self._track.position(s)
+                    record[_PX:_PZ + 1] = self._track.position(s).tolist()
                     discrete_state.set_value(self._derailed, [1.0])
                     if self._terminate:
                         status = EventStatus.ReachedTermination(
                             self, f"the train derailed at t = {t:.3f} s, s = {s:.3f} m")
             else:
-                record[_ONSET] = np.nan
+                record[_ONSET] = math.nan
         discrete_state.set_value(self._record, record)
         return status
 

@@ -1,7 +1,7 @@
 """Where the time of one WAM reproduction goes: exclusive wall time per Python system.
 
 :func:`instrument` wraps every method defined on the project's Drake systems (controller,
-weighter, bank, perturbation, button monitor, grasp, track monitor, teacher hand) with a timer
+weighter, bank, perturbation, button monitor, track monitor, teacher hand) with a timer
 that keeps a stack, so a callback that pulls an upstream output (the bank evaluating the
 weighter's weights, say) is charged only its own time. Whatever :meth:`Breakdown.report` does
 not attribute to a Python system is Drake's C++: the plant's discrete step (SAP contact solve,
@@ -25,13 +25,13 @@ def _systems():
     from hsmm_drake.systems.controller import CartesianCompliantController
     from hsmm_drake.systems.perturbation import PerturbationForceSource
     from hsmm_drake.systems.teacher import GuidingHand
-    from hsmm_drake.systems.track_monitor import GraspCoupling, TrackMonitor
+    from hsmm_drake.systems.track_monitor import TrackMonitor
     from hsmm_drake.systems.weighter import HsmmWeighter
 
     return {"controller": CartesianCompliantController, "weighter (HSMM filter)": HsmmWeighter,
             "bank": LinearSystemBank, "perturbation": PerturbationForceSource,
-            "button monitor": ButtonMonitor, "grasp coupling": GraspCoupling,
-            "track monitor": TrackMonitor, "teacher hand": GuidingHand}
+            "button monitor": ButtonMonitor, "track monitor": TrackMonitor,
+            "teacher hand": GuidingHand}
 
 
 class Breakdown:
