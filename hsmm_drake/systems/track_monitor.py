@@ -12,7 +12,9 @@ velocity of H and C less the part due to the rotation of the bushing frame (the 
 the two frames' rotations); for the centimetre stretches of the task that part is a few
 hundredths of a newton. A force element of the plant costs the simulation nothing measurable,
 where the same spring as a Python force source cost 40 us of a 2 ms step
-(tests/benchmarks/bench_railway.py).
+(tests/benchmarks/bench_railway.py). The bushing computes the roll-pitch-yaw of C in H even
+without torque terms, and Drake stops with an error at pitch +-90 deg (gimbal lock): the pusher
+would have to tilt by a right angle from pointing down, far beyond the task's motions.
 
 :class:`TrackMonitor` measures, at the car's arc length s on the centreline (see
 :mod:`hsmm_drake.railway`; t the tangent, n the horizontal normal to the left, b = t x n the
