@@ -38,19 +38,25 @@ def test_bank_rejects_mismatched_sizes():
         LinearSystemBank(np.zeros((4, 3, 2)), np.zeros((4, 3)))
 
 
-@pytest.mark.parametrize("name", MECHANISMS)
-def test_weighter_output_is_the_filter_step_and_updates_commit_it(name):
+def _weighter_case(name, seed, sampled):
+    """(weighter, its simulator initialized at X[0], port, X, reference weights of X)."""
     model = left_right_hsmm(K=3)
-    X = model.sample(random_state=0)[0][:20]
-    weighter = HsmmWeighter(make_weighting(name, model, **_options(name)), period=0.01)
-    assert weighter.get_input_port().size() == 2 and weighter.get_output_port().size() == 3
-    assert weighter.HasDirectFeedthrough(0, 0)
+    X = model.sample(random_state=seed)[0][:20]
+    weighter = HsmmWeighter(make_weighting(name, model, **_options(name)), period=0.01, sampled=sampled)
     reference = make_weighting(name, model, **_options(name)).run(X)
     sim = Simulator(weighter)
-    ctx = sim.get_mutable_context()
     port = weighter.GetInputPort("position")
-    port.FixValue(ctx, X[0])
+    port.FixValue(sim.get_mutable_context(), X[0])
     sim.Initialize()
+    return weighter, sim, port, X, reference
+
+
+@pytest.mark.parametrize("name", MECHANISMS)
+def test_weighter_output_is_the_filter_step_and_updates_commit_it(name):
+    weighter, sim, port, X, reference = _weighter_case(name, seed=0, sampled=False)
+    assert weighter.get_input_port().size() == 2 and weighter.get_output_port().size() == 3
+    assert weighter.HasDirectFeedthrough(0, 0)
+    ctx = sim.get_mutable_context()
     for n, x in enumerate(X):
         port.FixValue(ctx, x)
         np.testing.assert_allclose(weighter.GetOutputPort("weights").Eval(ctx), reference[n], atol=1e-14)
@@ -59,16 +65,9 @@ def test_weighter_output_is_the_filter_step_and_updates_commit_it(name):
 
 @pytest.mark.parametrize("name", MECHANISMS)
 def test_sampled_weighter_holds_the_step_of_each_update(name):
-    model = left_right_hsmm(K=3)
-    X = model.sample(random_state=1)[0][:20]
-    weighter = HsmmWeighter(make_weighting(name, model, **_options(name)), period=0.01, sampled=True)
+    weighter, sim, port, X, reference = _weighter_case(name, seed=1, sampled=True)
     assert not weighter.HasDirectFeedthrough(0, 0)
-    reference = make_weighting(name, model, **_options(name)).run(X)
-    sim = Simulator(weighter)
     ctx = sim.get_mutable_context()
-    port = weighter.GetInputPort("position")
-    port.FixValue(ctx, X[0])
-    sim.Initialize()
     np.testing.assert_allclose(weighter.GetOutputPort("weights").Eval(ctx), reference[0], atol=1e-14)
     for n, x in enumerate(X):
         port.FixValue(ctx, x)
