@@ -106,3 +106,14 @@ def time_reproduction(build, duration: float) -> tuple[dict, object, object]:
     t2 = time.perf_counter()
     return ({"simulated_s": duration, "build_s": t1 - t0, "simulate_s": t2 - t1,
              "rtf": duration / (t2 - t1), "rtf_end_to_end": duration / (t2 - t0)}, built, simulator)
+
+
+def report_reproductions(timings: list[dict]) -> dict:
+    """Prints the median real-time factor of the timed reproductions (and their range); returns
+    the median one."""
+    ranked = sorted(timings, key=lambda r: r["rtf"])
+    median = ranked[(len(ranked) - 1) // 2]
+    print(f"one reproduction (median of {len(ranked)}): {median['simulated_s']:.1f} s simulated in "
+          f"{median['simulate_s']:.2f} s: {median['rtf']:.1f}x real time (target >= 10; range "
+          f"{ranked[0]['rtf']:.1f}-{ranked[-1]['rtf']:.1f}x); with the build {median['rtf_end_to_end']:.1f}x")
+    return median

@@ -5,7 +5,8 @@
 
 Prints (targets of the railway issue in brackets):
     rtf            one reproduction (GMM, no perturbation, no recording): simulated time over the
-                   wall time of Simulator.AdvanceTo (>= 10), and end to end with the diagram build
+                   wall time of Simulator.AdvanceTo (>= 10), median of --repeats, and end to end with
+                   the diagram build
     sweep_seconds  the sweep of diagrams/railway.py: --runs holds x 2 weightings in parallel (<= 300)
 With --breakdown, also the exclusive time of each Python system in one reproduction (_breakdown.py).
 Without --model the skill is learned first (two kinesthetic demonstrations, ~7 s).
@@ -19,7 +20,7 @@ import time
 import warnings
 from pathlib import Path
 
-from _breakdown import instrument, print_breakdown
+from _breakdown import instrument, print_breakdown, report_reproductions
 from _breakdown import time_reproduction as timed
 
 from hsmm_drake.scenes.railway_task import (RailwayConfig, build_railway_diagram, learn, run_railway,
@@ -38,7 +39,7 @@ def main(argv=None):
     parser.add_argument("--model", type=Path, default=None)
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--processes", type=int, default=None)
-    parser.add_argument("--repeats", type=int, default=3, help="reproductions timed (the best is reported)")
+    parser.add_argument("--repeats", type=int, default=3, help="reproductions timed (the median is reported)")
     parser.add_argument("--breakdown", action="store_true")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
@@ -55,10 +56,8 @@ def main(argv=None):
 
     time_reproduction(skill, config)                       # warm up (imports, numba caches)
     timings = [time_reproduction(skill, config) for _ in range(args.repeats)]
-    best = max(timings, key=lambda r: r["rtf"])
-    print(f"one reproduction: {best['simulated_s']:.1f} s simulated in {best['simulate_s']:.2f} s: "
-          f"{best['rtf']:.1f}x real time (target >= 10); with the build {best['rtf_end_to_end']:.1f}x")
-    out = {"machine": platform.platform(), "processor": platform.processor(), "reproduction": best,
+    median = report_reproductions(timings)
+    out = {"machine": platform.platform(), "processor": platform.processor(), "reproduction": median,
            "reproductions": timings}
 
     if args.breakdown:
