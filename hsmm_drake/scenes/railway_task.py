@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Rgba, Sphere
 from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.multibody.tree import LinearBushingRollPitchYaw
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -150,10 +151,13 @@ def start_positions(s: float = 0.0) -> tuple[float, ...]:
     return tuple(float(x) for x in plant.GetPositions(context, plant.GetModelInstanceByName("wam")))
 
 
-def railway_scenario(perturbations=()) -> WamScenario:
-    """The WAM on its table, the railway in front of it, the tip on the coupling at s = 0."""
+def railway_scenario(perturbations=(), control_period: float = 0.002) -> WamScenario:
+    """The WAM on its table, the railway in front of it, the tip on the coupling at s = 0.
+    ``control_period`` (s) is also the plant's step; the paper's control loop is 2 ms."""
     return WamScenario(directives=railway_directives(), initial_positions=list(start_positions()),
-                       end_effector_frame=GRASP_FRAME, perturbations=list(perturbations))
+                       end_effector_frame=GRASP_FRAME, perturbations=list(perturbations),
+                       control_period=control_period,
+                       plant_config=MultibodyPlantConfig(time_step=control_period))
 
 
 def track() -> RailwayTrack:
@@ -255,9 +259,9 @@ def learn(config: RailwayConfig, raw_demos=None, control_period=None) -> RobotSk
 # ---------------------------------------------------------------------------------------------
 
 def build_railway_diagram(skill: RobotSkill, config: RailwayConfig, weighting: str, perturbations=(),
-                          meshcat=None):
+                          meshcat=None, control_period: float = 0.002):
     w1, w2 = WEIGHTINGS[weighting]
-    scenario = railway_scenario(perturbations)
+    scenario = railway_scenario(perturbations, control_period)
     rig = RailwayRig(config, scenario.control_period)
     return build_wam_diagram(scenario, weighter=weighter_for(skill, w1, w2),
                              bank=LinearSystemBank.from_systems(skill.systems), meshcat=meshcat,

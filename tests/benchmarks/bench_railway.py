@@ -28,8 +28,10 @@ from hsmm_drake.scenes.railway_task import (RailwayConfig, build_railway_diagram
 from hsmm_drake.scenes.robot_task import RobotSkill, run_parallel
 
 
-def time_reproduction(skill, config, weighting="gmm"):
-    times, built, simulator = timed(lambda: build_railway_diagram(skill, config, weighting), config.run_duration)
+def time_reproduction(skill, config, weighting="gmm", control_period=0.002):
+    times, built, simulator = timed(lambda: build_railway_diagram(skill, config, weighting,
+                                                                  control_period=control_period),
+                                    config.run_duration)
     assert built.monitors["track"].derailment(simulator.get_context()) is None
     return times
 
@@ -42,6 +44,8 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3, help="reproductions timed (the median is reported)")
     parser.add_argument("--breakdown", action="store_true")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--control-period", type=float, default=0.002,
+                        help="plant and control step (s) of the timed reproductions; the paper's is 0.002")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", category=RuntimeWarning, module="hsmm_drake.learning")
     config = RailwayConfig()
@@ -55,9 +59,10 @@ def main(argv=None):
         model, skill = args.model, RobotSkill.load(args.model)
 
     time_reproduction(skill, config)                       # warm up (imports, numba caches)
-    timings = [time_reproduction(skill, config) for _ in range(args.repeats)]
+    timings = [time_reproduction(skill, config, control_period=args.control_period) for _ in range(args.repeats)]
     median = report_reproductions(timings)
     out = {"machine": platform.platform(), "processor": platform.processor(), "reproduction": median,
+           "control_period": args.control_period,
            "reproductions": timings}
 
     if args.breakdown:
