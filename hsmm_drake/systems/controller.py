@@ -145,7 +145,6 @@ class CartesianCompliantController(LeafSystem):
         n = self._n = controller_plant.num_velocities()
         self._set_gains(config, n)
         self._effort = controller_plant.GetEffortUpperLimits()
-        self._minus_effort = -self._effort
         if not np.all(np.isfinite(self._effort)):
             raise ValueError("controller_plant must give every actuator a finite effort limit")
 
