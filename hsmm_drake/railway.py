@@ -239,6 +239,10 @@ class TrackSpec:
     def _knot_list(self) -> list[tuple[float, float]]:
         return [(float(a), float(h)) for a, h in self.bridge.knots()]
 
+    @functools.cached_property
+    def _knot_s(self) -> list[float]:
+        return [a for a, _ in self._knot_list]
+
     def _plan_floats(self, s: float) -> tuple[float, float, float, float]:
         """(x, y, psi, kappa) of the plan view at arc length s (clamped), in plain floats: the
         monitor evaluates it at every update."""
@@ -266,7 +270,7 @@ class TrackSpec:
         k = self._knot_list
         if not k[0][0] <= s < k[-1][0]:
             return 0.0, 0.0
-        j = bisect.bisect_right([a for a, _ in k], s) - 1
+        j = bisect.bisect_right(self._knot_s, s) - 1
         (s0, h0), (s1, h1) = k[j], k[j + 1]
         grade = (h1 - h0) / (s1 - s0)
         return h0 + grade * (s - s0), grade

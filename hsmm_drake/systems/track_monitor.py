@@ -65,6 +65,7 @@ from pydrake.multibody.tree import LinearBushingRollPitchYaw
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
 from hsmm_drake.models import find_frame
+from hsmm_drake.systems._context import own_context
 from hsmm_drake.railway import (CAR_BODY, COUPLING_FRAME, MODEL_NAME, TRACK_JOINT,
                                 RailwayTrack)
 
@@ -260,11 +261,12 @@ class TrackMonitor(LeafSystem):
 
     # ---- evaluation ---------------------------------------------------------------------
 
-    def _hand_and_force(self, context):
-        """(p_H or None, f): the hand's grip point and the grasp's force on the car, world."""
+    def _hand_and_force(self, context, x):
+        """(p_H or None, f): the hand's grip point and the grasp's force on the car, world;
+        x is the plant state."""
         if self._grasp is not None:
             pc = self._plant_context
-            self._plant.SetPositionsAndVelocities(pc, self._state.Eval(context))
+            self._plant.SetPositionsAndVelocities(pc, x)
             return (self._hand_frame.CalcPoseInWorld(pc).translation(),
                     grasp_force_in_world(self._grasp, pc))
         hand = self._hand.Eval(context) if self._hand.HasValue(context) else None
@@ -274,9 +276,10 @@ class TrackMonitor(LeafSystem):
     def _calc_measurements(self, context, value):
         """(s, b, deviation, rail load): everything the outputs and the update need, once per
         input change; deviation is NaN without a hand position."""
-        s = float(self._state.Eval(context)[self._s_index])
+        x = self._state.Eval(context)
+        s = float(x[self._s_index])
         _, _, n, b, q = self._track.geometry(s)
-        hand, f = self._hand_and_force(context)
+        hand, f = self._hand_and_force(context, x)
         nb = np.array((n, b))
         deviation = np.full(2, np.nan) if hand is None else nb @ (hand - q)
         value.set_value((s, b, deviation, nb @ f))
@@ -315,17 +318,10 @@ class TrackMonitor(LeafSystem):
 
     # ---- results ------------------------------------------------------------------------
 
-    def _my_context(self, context):
-        try:
-            self.ValidateContext(context)
-            return context
-        except (RuntimeError, ValueError):
-            return self.GetMyContextFromRoot(context)
-
     def derailment(self, context) -> tuple[float, float, np.ndarray] | None:
         """None, or (time, arc length, world centreline point) of the first derailment.
         ``context``: this system's context or the root (diagram) context."""
-        ctx = self._my_context(context)
+        ctx = own_context(self, context)
         if ctx.get_discrete_state(self._derailed).get_value()[0] < 0.5:
             return None
         r = ctx.get_discrete_state(self._record).get_value()
@@ -333,10 +329,10 @@ class TrackMonitor(LeafSystem):
 
     def max_deviation(self, context) -> np.ndarray:
         """Running maxima of |lateral| and |vertical| deviation (m) over the updates so far."""
-        r = self._my_context(context).get_discrete_state(self._record).get_value()
+        r = own_context(self, context).get_discrete_state(self._record).get_value()
         return r[[_MAX_DLAT, _MAX_DVERT]].copy()
 
     def max_rail_load(self, context) -> np.ndarray:
         """Running maxima of |lateral load| and of the lift (N) over the updates so far."""
-        r = self._my_context(context).get_discrete_state(self._record).get_value()
+        r = own_context(self, context).get_discrete_state(self._record).get_value()
         return r[[_MAX_LAT, _MAX_LIFT]].copy()
