@@ -29,6 +29,8 @@ import numpy as np
 from pydrake.multibody.tree import ModelInstanceIndex, PrismaticJoint
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from hsmm_drake.systems._context import own_context
+
 BUTTON_MODELS = ("button_white", "button_red", "button_blue")
 """Model instance names of the melody buttons (models/scenes/melody_buttons.dmd.yaml)."""
 
@@ -221,7 +223,7 @@ class ButtonMonitor(LeafSystem):
     # --- update -------------------------------------------------------------------------------
     def displacements(self, context) -> np.ndarray:
         """The buttons' joint positions (m) read from the ``state`` input."""
-        context = self._own_context(context)
+        context = own_context(self, context)
         return self._state_port.Eval(context)[self._position_indices]
 
     def _update_buttons(self, context, discrete_state):
@@ -261,16 +263,8 @@ class ButtonMonitor(LeafSystem):
         return EventStatus.Succeeded()
 
     # --- queries ------------------------------------------------------------------------------
-    def _own_context(self, context):
-        """Accepts this system's context or the root context of a diagram containing it."""
-        try:
-            self.ValidateContext(context)
-            return context
-        except (RuntimeError, ValueError):
-            return self.GetMyContextFromRoot(context)
-
     def _events(self, context, is_press: bool) -> list[tuple[float, str]]:
-        context = self._own_context(context)
+        context = own_context(self, context)
         log = context.get_discrete_state(self._events_index).get_value()
         count = int(log[0])
         if count > self._max_events:
@@ -306,5 +300,5 @@ class ButtonMonitor(LeafSystem):
 
     def pressed(self, context) -> np.ndarray:
         """The current debounced 0/1 flags (the ``pressed`` output's value)."""
-        context = self._own_context(context)
+        context = own_context(self, context)
         return context.get_discrete_state(self._pressed_index).get_value().copy()
