@@ -5,3 +5,7 @@ explicit-duration Hidden Markov Model" (IROS 2011) on top of Drake.
 """
 
 __version__ = "0.1.0"
+
+from .skill import Skill  # noqa: E402  (the library's entry point)
+
+__all__ = ["Skill", "__version__"]

@@ -5,7 +5,8 @@ pickled on writing, and reading uses ``np.load(..., allow_pickle=False)``, so lo
 never runs code from it. Every entry is checked on loading; a bad file raises
 :class:`ModelFileError` with a message naming the file and the problem.
 
-Format ``"hsmm_drake-model"``, version 1. Entries (K states, D dimensions):
+Format ``"hsmm_drake-model"``, version 2 (version 1 files, without the optional systems entries
+below, are read too). Entries (K states, D dimensions):
 
 ==================  ===================  =============================================
 entry               dtype / shape        meaning
@@ -30,7 +31,16 @@ systems_A_init      float (K, D, D)      ``LinearSystems.A_init`` } systems)
 systems_b_init      float (K, D)         ``LinearSystems.b_init`` }
 systems_eps         float                ``LinearSystems.eps``    }
 systems_solver      str                  ``LinearSystems.solver`` }
+systems_goal        float (D,) opt.      ``LinearSystems.goal`` (the last attractor)
+systems_lyapunov    float (D, D) opt.    ``LinearSystems.lyapunov`` (needs the goal)
+systems_capture     float opt.           ``LinearSystems.capture_radius`` (needs the goal)
+systems_step        float opt.           ``LinearSystems.step`` (Euler step certified)
 ==================  ===================  =============================================
+
+The guarantees are checked on loading, from eigenvalues, not taken from the file: every system
+contracts at rate eps in its metric (P, or the identity), a pinned system's attractor is the goal
+(every system when certified, the last one otherwise) and, with a step, every Euler map
+contracts.
 
 Any other entry is refused (a misspelt ``systems_a`` must not silently drop the systems).
 The round trip is exact: every array comes back bit for bit (the HSMM is validated with
@@ -59,20 +69,22 @@ import numpy as np
 from .learning._checks import check_params, check_positive
 from .learning._em import check_em_settings
 from .learning.hsmm import GaussianHSMM
-from .learning.stable_ds import _EIG_TOL_REL, LinearSystems, _max_sym_eig, _validate_eps
+from .learning.stable_ds import _EIG_TOL_REL, LinearSystems, _validate_eps, contraction_rates, euler_norms
 
 __all__ = ["FORMAT", "VERSION", "ModelFileError", "load_model", "save_model"]
 
 FORMAT = "hsmm_drake-model"
 """The ``format`` tag of a model file."""
-VERSION = 1
-"""The format version written by :func:`save_model` (the only one :func:`load_model` reads)."""
+VERSION = 2
+"""The format version written by :func:`save_model`; :func:`load_model` reads it and version 1."""
+READABLE_VERSIONS = (1, 2)
 
 _HSMM_ARRAYS = ("startprob", "transmat", "means", "covars", "duration_means", "duration_vars")
 _REQUIRED = ("format", "version", *_HSMM_ARRAYS, "dmax", "hyperparameters", "metadata")
 _SYSTEM_ARRAYS = ("systems_A", "systems_b", "systems_A_init", "systems_b_init")
 _SYSTEM_KEYS = (*_SYSTEM_ARRAYS, "systems_eps", "systems_solver")
-_OPTIONAL = ("mean_length",)
+_SYSTEM_OPTIONAL = ("systems_goal", "systems_lyapunov", "systems_capture", "systems_step")
+_OPTIONAL = ("mean_length", *_SYSTEM_OPTIONAL)
 _KNOWN = frozenset(_REQUIRED + _SYSTEM_KEYS + _OPTIONAL)
 _HYPERPARAMETERS = ("dmax", "left_to_right", "reg", "min_duration_var", "right_censored", "n_iter", "tol",
                     "params", "init_params")
@@ -177,6 +189,14 @@ def _entries(hsmm, systems, metadata) -> dict[str, np.ndarray]:
         if not isinstance(systems.solver, str):
             raise _Invalid(f"systems.solver must be a str, got {type(systems.solver).__name__}")
         out["systems_solver"] = np.array(systems.solver)
+        if systems.goal is not None:
+            out["systems_goal"] = _float_array("systems.goal", systems.goal, ndim=1)
+        if systems.lyapunov is not None:
+            out["systems_lyapunov"] = _float_array("systems.lyapunov", systems.lyapunov, ndim=2)
+        if systems.capture_radius:
+            out["systems_capture"] = _float_array("systems.capture_radius", systems.capture_radius, ndim=0)
+        if systems.step is not None:
+            out["systems_step"] = _float_array("systems.step", systems.step, ndim=0)
     for name, value in out.items():   # plain data only: nothing np.savez would pickle
         assert value.dtype.kind in "fiuU", (name, value.dtype)
     return out
@@ -325,8 +345,14 @@ def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems
         missing += [name for name in _SYSTEM_KEYS if name not in entries]
     if missing:
         raise _Invalid(f"missing entries: {', '.join(missing)}")
+    extras = [name for name in _SYSTEM_OPTIONAL if name in entries]
+    if extras and not present:
+        raise _Invalid(f"entries {', '.join(extras)} without the linear systems")
+    if extras and int(_scalar(entries, "version", "iu", "an integer")) < 2:
+        raise _Invalid(f"entries {', '.join(extras)} need format version 2")
 
-    arrays = {name: _real_array(entries, name) for name in _HSMM_ARRAYS + (_SYSTEM_ARRAYS if present else ())}
+    arrays = {name: _real_array(entries, name) for name in
+              _HSMM_ARRAYS + (_SYSTEM_ARRAYS if present else ()) + tuple(extras)}
     _check_shapes(arrays)
     for name, arr in arrays.items():
         if not np.all(np.isfinite(arr)):
@@ -360,8 +386,9 @@ def _check_header(entries) -> None:
             raise _Invalid(f"format tag is {tag!r}, expected {FORMAT!r}")
     if "version" in entries:
         version = _scalar(entries, "version", "iu", "an integer")
-        if version != VERSION:
-            raise _Invalid(f"unsupported format version {int(version)} (this hsmm_drake reads version {VERSION})")
+        if version not in READABLE_VERSIONS:
+            raise _Invalid(f"unsupported format version {int(version)} (this hsmm_drake reads versions "
+                           f"{', '.join(map(str, READABLE_VERSIONS))})")
 
 
 def _real_array(entries, name) -> np.ndarray:
@@ -390,7 +417,8 @@ def _check_shapes(arrays) -> None:
     k, d = means.shape
     expected = {"startprob": (k,), "transmat": (k, k), "covars": (k, d, d), "duration_means": (k,),
                 "duration_vars": (k,), "systems_A": (k, d, d), "systems_b": (k, d),
-                "systems_A_init": (k, d, d), "systems_b_init": (k, d)}
+                "systems_A_init": (k, d, d), "systems_b_init": (k, d), "systems_goal": (d,),
+                "systems_lyapunov": (d, d), "systems_capture": (), "systems_step": ()}
     bad = [f"{name} has shape {arrays[name].shape}, expected {shape}"
            for name, shape in expected.items() if name in arrays and arrays[name].shape != shape]
     if bad:
@@ -458,12 +486,39 @@ def _load_systems(entries, arrays) -> LinearSystems:
     except ValueError as err:
         raise _Invalid(f"systems_eps: {err}") from None
     solver = _string(entries, "systems_solver")
-    A = arrays["systems_A"]
-    lam = _max_sym_eig(A)
+    A, b = arrays["systems_A"], arrays["systems_b"]
+    goal = arrays.get("systems_goal")
+    P = arrays.get("systems_lyapunov")
+    capture = float(arrays["systems_capture"]) if "systems_capture" in arrays else 0.0
+    step = float(arrays["systems_step"]) if "systems_step" in arrays else None
+    if (P is not None or capture) and goal is None:
+        raise _Invalid("systems_lyapunov and systems_capture need systems_goal")
+    if P is not None:
+        if not np.allclose(P, P.T, rtol=1e-12, atol=0.0) or np.linalg.eigvalsh(0.5 * (P + P.T))[0] <= 0:
+            raise _Invalid("systems_lyapunov must be symmetric positive definite")
+    if capture < 0:
+        raise _Invalid(f"systems_capture must be >= 0, got {capture!r}")
+    if step is not None and not (step > 0 and step * eps < 1):
+        raise _Invalid(f"systems_step must be > 0 with step * eps < 1, got {step!r}")
+    lam = contraction_rates(A, P)
     bad = np.flatnonzero(lam > -eps * (1 - _EIG_TOL_REL))
     if bad.size:
         items = ", ".join(f"system {i}: {lam[i]:.6g}" for i in bad)
-        raise _Invalid(f"systems_A violate the stability margin max eig((A_i + A_i^T)/2) <= -eps = {-eps:.6g} "
-                       f"({items})")
-    return LinearSystems(A=A.copy(), b=arrays["systems_b"].copy(), A_init=arrays["systems_A_init"].copy(),
-                         b_init=arrays["systems_b_init"].copy(), eps=eps, solver=solver)
+        metric = "the certificate's metric" if P is not None else "max eig((A_i + A_i^T)/2)"
+        raise _Invalid(f"systems_A violate the stability margin (contraction rate in {metric}) <= -eps = "
+                       f"{-eps:.6g} ({items})")
+    if goal is not None:
+        pinned = slice(None) if P is not None else slice(-1, None)
+        residual = np.abs(np.einsum("kij,j->ki", A[pinned], goal) + b[pinned]).max()
+        scale = 1.0 + np.abs(b).max() + np.abs(A).max() * np.abs(goal).max()
+        if residual > 1e-9 * scale:
+            raise _Invalid(f"systems_goal is not the attractor of the {'systems' if P is not None else 'last system'}"
+                           f" (A goal + b = {residual:.3g})")
+    if step is not None:
+        norms = euler_norms(A, step, P)
+        if np.any(norms > 1.0 - 0.5 * step * eps):
+            raise _Invalid(f"systems_step: the Euler maps do not contract (norms {norms.round(9).tolist()})")
+    return LinearSystems(A=A.copy(), b=b.copy(), A_init=arrays["systems_A_init"].copy(),
+                         b_init=arrays["systems_b_init"].copy(), eps=eps, solver=solver,
+                         goal=None if goal is None else goal.copy(), lyapunov=None if P is None else P.copy(),
+                         capture_radius=capture, step=step)

@@ -43,3 +43,64 @@ def skipped_fraction(X_after: np.ndarray, path: np.ndarray, start_point: np.ndar
     seg = np.diff(s[begin:])
     missed = ~(near[:-1] & near[1:])
     return float(seg[missed].sum() / (s[-1] - s[begin]))
+
+
+def resample_path(X: np.ndarray, n: int) -> np.ndarray:
+    """X (N, D) linearly resampled to n points, uniformly in time (its index)."""
+    X = np.asarray(X, dtype=float)
+    old = np.linspace(0.0, 1.0, len(X))
+    new = np.linspace(0.0, 1.0, n)
+    return np.column_stack([np.interp(new, old, X[:, d]) for d in range(X.shape[1])])
+
+
+def resampled_rmse(X: np.ndarray, reference: np.ndarray, n: int = 1000) -> float:
+    """Time-aligned RMSE after resampling both trajectories to n points (the LASA convention)."""
+    return rmse(resample_path(X, n), resample_path(reference, n))
+
+
+def swept_error_area(X: np.ndarray, reference: np.ndarray, n: int = 1000) -> float:
+    """SEA: the summed areas of the quadrilaterals (r_t, r_t+1, x_t+1, x_t) of two 2-D trajectories
+    resampled to n points (shoelace formula; Khansari-Zadeh and Billard's CLF-DM, RAS 2014)."""
+    P, Q = resample_path(X, n), resample_path(reference, n)
+    if P.shape[1] != 2:
+        raise ValueError(f"the swept error area is defined for 2-D trajectories, got D={P.shape[1]}")
+    a, b, c, d = Q[:-1], Q[1:], P[1:], P[:-1]
+    twice = ((a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]) + (b[:, 0] * c[:, 1] - c[:, 0] * b[:, 1])
+             + (c[:, 0] * d[:, 1] - d[:, 0] * c[:, 1]) + (d[:, 0] * a[:, 1] - a[:, 0] * d[:, 1]))
+    return float(np.sum(np.abs(twice)) / 2.0)
+
+
+def _dtw_loops(P, Q):
+    n, m = len(P), len(Q)
+    prev = np.full(m + 1, np.inf)
+    prev[0] = 0.0
+    cur = np.empty(m + 1)
+    for i in range(1, n + 1):
+        cur[0] = np.inf
+        for j in range(1, m + 1):
+            cost = 0.0
+            for k in range(P.shape[1]):
+                cost += (P[i - 1, k] - Q[j - 1, k]) ** 2
+            best = prev[j - 1]
+            if prev[j] < best:
+                best = prev[j]
+            if cur[j - 1] < best:
+                best = cur[j - 1]
+            cur[j] = np.sqrt(cost) + best
+        prev, cur = cur, prev
+    return prev[m]
+
+
+try:
+    from ._kernels import HAVE_NUMBA
+    if HAVE_NUMBA:
+        from numba import njit
+        _dtw_loops = njit(cache=True)(_dtw_loops)
+except ImportError:  # pragma: no cover
+    pass
+
+
+def dtw_distance(X: np.ndarray, reference: np.ndarray, n: int = 250) -> float:
+    """DTWD: the dynamic-time-warping distance (sum of matched Euclidean distances) between two
+    trajectories resampled to n points: D(i, j) = |p_i - q_j| + min(D(i-1, j), D(i, j-1), D(i-1, j-1))."""
+    return float(_dtw_loops(resample_path(X, n), resample_path(reference, n)))

@@ -125,7 +125,7 @@ def test_file_holds_plain_arrays_only(good_file):
     with zipfile.ZipFile(good_file) as zf:
         assert all(name.endswith(".npy") for name in zf.namelist())
     with np.load(good_file, allow_pickle=False) as z:
-        assert str(z["format"]) == FORMAT and int(z["version"]) == VERSION == 1
+        assert str(z["format"]) == FORMAT and int(z["version"]) == VERSION == 2
         assert z["version"].dtype.kind == "i"
         assert all(z[name].dtype.kind in "fiU" for name in z.files)
 
@@ -212,7 +212,7 @@ CORRUPTIONS = {
     "unexpected key": (dict(systems_a=np.eye(2)), r"unexpected entries \['systems_a'\]"),
     "format tag": (dict(format=np.array("something-else")), r"format tag is 'something-else'"),
     "format not a string": (dict(format=np.array(3)), r"format must be a string"),
-    "version": (dict(version=np.array(2)), r"unsupported format version 2"),
+    "version": (dict(version=np.array(3)), r"unsupported format version 3"),
     "version not an int": (dict(version=np.array(1.0)), r"version must be an integer"),
     "means shape": (dict(means=np.zeros(3)), r"means must have shape \(K, D\)"),
     "covars shape": (dict(covars=np.ones((3, 3, 3))), r"covars has shape \(3, 3, 3\), expected \(3, 2, 2\)"),

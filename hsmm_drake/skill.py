@@ -1,0 +1,402 @@
+"""A skill: one HSMM and one set of stable linear systems learned from demonstrations.
+
+``Skill.fit(demos, dt)`` learns the output Gaussians, durations and transitions shared by every
+weighting mechanism (the paper's protocol), and K linear systems that make the movement arrive
+at the demonstrations' goal. ``skill.rollout(weighting, ...)`` reproduces the movement with a
+kinematic point, ``x_{n+1} = x_n + dt * sum_i h_i (A_i x_n + b_i)``, optionally held still over
+step intervals; it equals the Drake diagram weighter -> bank -> point step for step.
+
+Stability formulations (``stability=``):
+
+``"certified"``
+    Every system is pinned to the goal x* and contracts in one learned metric P
+    (:func:`~hsmm_drake.learning.lyapunov.estimate_lyapunov_matrix`, then
+    ``A_i^T P + P A_i <= -2 eps P``). V = (x - x*)^T P (x - x*) decreases along the blend for any
+    convex weights, so **every** weighting (TIME, GMM, HMM, tHMM, HSMM, tHSMM, generalized, the
+    time-space knob) and any hold converges to x*: the certificate is checked from eigenvalues
+    after solving and stored with the systems. It follows the demonstrations only as far as
+    they descend V; a path that crosses itself or moves away from the goal for a while is cut.
+``"via_points"``
+    The systems' offsets are free (each contracts towards its own point, in the identity
+    metric) except the last one, pinned to the goal, and the blend hands over to the last
+    system within a capture radius of the goal. Guaranteed to arrive: every weighting whose
+    weights end on the last state, that is TIME (its last kernel dominates as time grows), tHMM
+    (the last state is absorbing), tHSMM and HSMM (every other state's duration is bounded by
+    dmax, so after the sum of the dmax all probability is on the terminal state) and the
+    generalized form with w2 > 0 (the same bound); for these the blend becomes the last system,
+    which contracts to the goal. GMM and HMM weights depend on the position alone or mostly,
+    so they may come to rest where another system's pull balances the last one: they are
+    guaranteed to arrive only once they enter the capture radius (half of it is forward
+    invariant). Accurate on any path a blend can follow.
+``"auto"`` (default)
+    Fit both and keep the certified systems unless their reproduction of the demonstrations
+    (time-aligned RMSE of the GMM, HSMM and tHSMM rollouts from each demonstration's start) is
+    worse than the via-point systems' by more than ``auto_tolerance`` (25 %). Measured on the
+    30 LASA shapes (tests/benchmarks/bench_lasa.py), this keeps the certificate wherever it
+    costs little accuracy and gives it up where the data move away from the goal.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .learning import GaussianHSMM
+from .learning.lyapunov import estimate_lyapunov_matrix
+from .learning.stable_ds import LinearSystems, fit_stable_linear_systems
+from .weighting import DEFAULT_HSMM_FORM, HSMM_FORMS, Weighting, make_weighting
+
+STABILITIES = ("auto", "certified", "via_points")
+ATTRACTORS = ("free", "segment_ends")
+AUTO_MECHANISMS = ("gmm", "hsmm", "thsmm")
+
+
+@dataclass
+class Skill:
+    """A learned skill: the shared HSMM, the linear systems and the sample period.
+
+    Attributes:
+        hsmm: the fitted :class:`~hsmm_drake.learning.GaussianHSMM` (its Gaussians, durations
+            and transitions are shared by every weighting).
+        systems: the :class:`~hsmm_drake.learning.stable_ds.LinearSystems`.
+        dt: the sample period of the demonstrations (s), the step of a rollout.
+        start: (D,) default start of a rollout, the demonstrations' mean start.
+        n_steps: default length of a rollout, the demonstrations' mean length (samples).
+        form: the HSMM forward variable's form used for names given to :meth:`weighting`.
+        stability: "certified" or "via_points" (what :meth:`fit` chose).
+        demos: the demonstrations (empty after :meth:`load`).
+        fit_report: what :meth:`fit` measured to choose (violation fraction, training errors).
+    """
+
+    hsmm: GaussianHSMM
+    systems: LinearSystems
+    dt: float
+    start: np.ndarray
+    n_steps: int
+    form: str = DEFAULT_HSMM_FORM
+    stability: str = "via_points"
+    demos: list = field(default_factory=list)
+    fit_report: dict = field(default_factory=dict)
+
+    # -- learning -------------------------------------------------------------------------------
+    @classmethod
+    def fit(cls, demos, dt: float, n_states: int = 6, *, stability: str = "auto", eps: float | None = None,
+            formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
+            form: str = DEFAULT_HSMM_FORM,
+            auto_tolerance: float = 1.25, hsmm_options: dict | None = None) -> "Skill":
+        """Learn a skill from demonstrations of any lengths.
+
+        Args:
+            demos: list of (N_m, D) arrays sampled every ``dt`` seconds.
+            dt: the sample period (s).
+            n_states: number of states K.
+            stability: "auto", "certified" or "via_points" (module docstring).
+            eps: contraction margin (1/s) of every system. None: 0.4 / (mean demonstration
+                duration), slow against the movement, so it barely constrains the fit, yet a
+                free system's attractor stays within a few path lengths.
+            formulation: "blended" (fit the field actually executed) or "per_state".
+            attractors: the via-point systems' own points: "free" (fitted offsets) or
+                "segment_ends" (each system contracts towards where its state's segment ends,
+                :func:`segment_ends`); the last is the goal either way.
+            capture: capture radius of the via-point systems, as a fraction of the diagonal of
+                the demonstrations' bounding box.
+            form: the HSMM form for named weightings ("occupancy" or "paper").
+            auto_tolerance: "auto" keeps the certificate while its training error is at most
+                this many times the via-point systems'.
+            hsmm_options: extra keyword arguments of :class:`GaussianHSMM`.
+
+        Returns:
+            The skill; ``skill.fit_report`` says what was measured and chosen.
+        """
+        t0 = time.perf_counter()
+        demos, dt = _check_demos(demos, dt)
+        if stability not in STABILITIES:
+            raise ValueError(f"unknown stability {stability!r}; valid: {', '.join(STABILITIES)}")
+        if attractors not in ATTRACTORS:
+            raise ValueError(f"unknown attractors {attractors!r}; valid: {', '.join(ATTRACTORS)}")
+        if form not in HSMM_FORMS:
+            raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
+        duration = float(np.mean([len(x) for x in demos])) * dt
+        eps = 0.4 / duration if eps is None else eps
+        hsmm = GaussianHSMM(n_states, **(hsmm_options or {})).fit(demos)
+        velocities = [np.gradient(x, dt, axis=0) if len(x) > 1 else np.zeros_like(x) for x in demos]
+        weights = [hsmm.predict_proba(x) for x in demos]
+        goal = np.mean([x[-1] for x in demos], axis=0)
+        start = np.mean([x[0] for x in demos], axis=0)
+        n_steps = int(round(np.mean([len(x) for x in demos])))
+        span = float(np.linalg.norm(np.ptp(np.vstack(demos), axis=0)))
+        report = {"eps": eps, "formulation": formulation, "requested": stability, "attractors": attractors}
+
+        def make(kind):
+            if kind == "certified":
+                estimate = estimate_lyapunov_matrix(demos, velocities, goal)
+                report.update(violation_fraction=estimate.violation_fraction, lyapunov_exists=estimate.exists)
+                systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=goal,
+                                                    lyapunov=estimate.P, step=dt, formulation=formulation)
+            else:
+                inner = list(segment_ends(hsmm, demos)[:-1]) if attractors == "segment_ends" else [None] * (n_states - 1)
+                targets = inner + [goal]
+                systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=targets,
+                                                    capture_radius=capture * span, step=dt,
+                                                    formulation=formulation)
+            return cls(hsmm, systems, dt, start, n_steps, form, kind, demos)
+
+        if stability != "auto":
+            skill = make(stability)
+        else:
+            candidates = {kind: make(kind) for kind in ("certified", "via_points")}
+            errors = {kind: s.training_error() for kind, s in candidates.items()}
+            report["training_rmse"] = errors
+            keep = errors["certified"] <= auto_tolerance * errors["via_points"]
+            skill = candidates["certified" if keep else "via_points"]
+        report["chosen"] = skill.stability
+        report["seconds"] = time.perf_counter() - t0
+        skill.fit_report = report
+        return skill
+
+    # -- reproduction ---------------------------------------------------------------------------
+    @property
+    def goal(self) -> np.ndarray:
+        """(D,) where every reproduction is meant to end (the last system's attractor)."""
+        return self.systems.goal
+
+    @property
+    def n_states(self) -> int:
+        return self.hsmm.n_states
+
+    def weighting(self, weighting, **options) -> Weighting:
+        """A fresh weighting: a name of :data:`hsmm_drake.weighting.MECHANISMS` (with options) or
+        a :class:`~hsmm_drake.weighting.Weighting`, which is reset and returned."""
+        if isinstance(weighting, Weighting):
+            if options:
+                raise ValueError("options are only for a weighting given by name")
+            if (weighting.n_states, weighting.n_dims) != (self.n_states, self.systems.n_dims):
+                raise ValueError(f"the weighting has K={weighting.n_states}, D={weighting.n_dims}; "
+                                 f"the skill has K={self.n_states}, D={self.systems.n_dims}")
+            weighting.reset()
+            return weighting
+        if not isinstance(weighting, str):
+            raise TypeError(f"weighting must be a mechanism name or a Weighting, got {type(weighting).__name__}")
+        if weighting in ("hsmm", "thsmm", "generalized"):
+            options.setdefault("form", self.form)
+        if weighting == "time":
+            options.setdefault("n_steps", self.n_steps)
+        return make_weighting(weighting, self.hsmm, **options)
+
+    def rollout(self, weighting, x0=None, n_steps: int | None = None, hold=None) -> tuple[np.ndarray, np.ndarray]:
+        """Reproduce the movement with a kinematic point; returns positions X (n, D), weights H (n, K).
+
+        Step n (1-based, the paper's iteration) reads x_n, computes h_n and, unless n lies in
+        one of the ``hold`` intervals (first, last), inclusive, moves to
+        ``x_{n+1} = x_n + dt * f(x_n, h_n)``. X[n-1] = x_n and H[n-1] = h_n, as the Drake
+        diagram weighter -> bank -> :class:`~hsmm_drake.systems.point_plant.KinematicPointPlant`
+        logs them. The weighting never learns of the hold.
+
+        Args:
+            weighting: a mechanism name or a :class:`~hsmm_drake.weighting.Weighting`.
+            x0: (D,) start (default: the demonstrations' mean start).
+            n_steps: number of steps (default: the demonstrations' mean length).
+            hold: sequence of (first, last) step intervals during which the point is held.
+        """
+        w = self.weighting(weighting)
+        x = self.start.copy() if x0 is None else _check_point(x0, self.systems.n_dims, "x0")
+        n_steps = self.n_steps if n_steps is None else _check_count(n_steps, "n_steps")
+        held = np.zeros(n_steps + 1, dtype=bool)
+        for first, last in _check_holds(hold):
+            held[first:min(last, n_steps) + 1] = True
+        D, K = self.systems.n_dims, self.n_states
+        X, H = np.empty((n_steps, D)), np.empty((n_steps, K))
+        velocity, dt = self.systems.velocity_one, self.dt
+        for n in range(n_steps):
+            h = w.step(x)
+            X[n], H[n] = x, h
+            if not held[n + 1]:
+                x = x + dt * velocity(x, h)
+        return X, H
+
+    def training_error(self, mechanisms=AUTO_MECHANISMS) -> float:
+        """Mean time-aligned RMSE of rollouts from each demonstration's start against it."""
+        if not self.demos:
+            raise ValueError("the skill keeps no demonstrations (it was loaded from a file)")
+        errors = []
+        for name in mechanisms:
+            for demo in self.demos:
+                X, _ = self.rollout(name, demo[0], len(demo))
+                errors.append(math.sqrt(float(np.mean(np.sum((X - demo) ** 2, axis=1)))))
+        return float(np.mean(errors))
+
+    def with_goal(self, goal) -> "Skill":
+        """The skill carried to end at ``goal``: its image under the similarity that fixes the start.
+
+        With x0 the default start, S = sigma R is the rotation and uniform scaling that maps
+        ``old goal - x0`` to ``goal - x0`` (a translation when the old goal is the start). Every
+        part moves with it: Gaussians (``x0 + S (mu - x0)``, ``S Sigma S^T``) and systems
+        (``A_i <- R A_i R^T``, the field ``S f(S^-1 (x - x0) + x0)``); the certificate's metric
+        becomes ``R P R^T`` and the capture radius scales by sigma. A reproduction of the moved
+        skill is the image of a reproduction of this one, for every weighting (GMM weights at
+        S-images are the same, the common det S cancels in the normalisation), so every
+        guarantee of this skill holds for the moved one, with the same margin.
+        """
+        goal = _check_point(goal, self.systems.n_dims, "goal")
+        if self.goal is None:
+            raise ValueError("these systems have no goal (the last system is free): nothing to move")
+        x0 = self.start
+        old, new = self.goal - x0, goal - x0
+        hsmm = copy.deepcopy(self.hsmm)
+        sy = self.systems
+        if np.linalg.norm(old) <= 1e-12 * max(1.0, np.linalg.norm(new)):
+            shift = goal - self.goal                       # start = goal: translate everything
+            hsmm.means_ = self.hsmm.means_ + shift
+            systems = sy.transformed(np.eye(len(x0)), 1.0, shift=shift)
+        else:
+            sigma = np.linalg.norm(new) / np.linalg.norm(old)
+            R = rotation_between(old, new)
+            S = sigma * R
+            hsmm.means_ = x0 + (self.hsmm.means_ - x0) @ S.T
+            hsmm.covars_ = np.einsum("ij,kjl,ml->kim", S, self.hsmm.covars_, S)
+            systems = sy.transformed(R, sigma, centre=x0)
+        b = systems.b.copy()
+        pinned = slice(None) if systems.certified else slice(-1, None)
+        b[pinned] = -np.einsum("kij,j->ki", systems.A[pinned], goal)      # attractors exactly on the goal
+        return Skill(hsmm, systems.with_offsets(b, goal), self.dt, self.start.copy(), self.n_steps,
+                     self.form, self.stability, [], dict(self.fit_report, moved_goal=goal.tolist()))
+
+    # -- Drake and files ------------------------------------------------------------------------
+    def policy(self, weighting, sampled: bool = False, period: float | None = None):
+        """The skill as a Drake Diagram: input ``position`` (D), outputs ``velocity_command`` (D)
+        and ``weights`` (K) (an :class:`HsmmWeighter` feeding a :class:`LinearSystemBank`)."""
+        from pydrake.systems.framework import DiagramBuilder
+
+        from .systems.bank import LinearSystemBank
+        from .systems.weighter import HsmmWeighter
+
+        builder = DiagramBuilder()
+        weighter = builder.AddNamedSystem("weighter", HsmmWeighter(self.weighting(weighting),
+                                                                   period or self.dt, sampled=sampled))
+        bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(self.systems))
+        builder.Connect(weighter.GetOutputPort("weights"), bank.GetInputPort("weights"))
+        builder.ExportInput(weighter.GetInputPort("position"), "position")
+        builder.ConnectInput("position", bank.GetInputPort("position"))
+        builder.ExportOutput(bank.GetOutputPort("velocity_command"), "velocity_command")
+        builder.ExportOutput(weighter.GetOutputPort("weights"), "weights")
+        diagram = builder.Build()
+        diagram.set_name("skill_policy")
+        return diagram
+
+    def save(self, path, metadata: dict | None = None) -> Path:
+        """Write the skill to a validated model file (:func:`hsmm_drake.io.save_model`)."""
+        from .io import save_model
+
+        meta = dict(metadata or {})
+        meta["skill"] = {"dt": self.dt, "start": self.start.tolist(), "n_steps": self.n_steps, "form": self.form,
+                         "stability": self.stability}
+        return save_model(path, self.hsmm, self.systems, meta)
+
+    @classmethod
+    def load(cls, path) -> "Skill":
+        """Read a skill written by :meth:`save`."""
+        from .io import ModelFileError, load_model
+
+        hsmm, systems, meta = load_model(path)
+        info = meta.get("skill")
+        if systems is None or not isinstance(info, dict):
+            raise ModelFileError(f"{path}: holds no linear systems or no skill record (not written by Skill.save)")
+        try:
+            dt = _check_period(info["dt"])
+            start = _check_point(info["start"], systems.n_dims, "skill start")
+            n_steps = _check_count(info["n_steps"], "skill n_steps")
+            form, stability = info["form"], info["stability"]
+            if form not in HSMM_FORMS or stability not in STABILITIES[1:]:
+                raise ValueError(f"unknown form {form!r} or stability {stability!r}")
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelFileError(f"{path}: malformed skill record ({err})") from None
+        return cls(hsmm, systems, dt, start, n_steps, form, stability)
+
+
+def segment_ends(hsmm: GaussianHSMM, demos) -> np.ndarray:
+    """(K, D): where each state's segment ends, averaged over the demonstrations.
+
+    The end of state i in a demonstration is its last sample with i the most probable state;
+    a state that is never the most probable gets its mean.
+    """
+    ends = [[] for _ in range(hsmm.n_states)]
+    for x in demos:
+        labels = hsmm.predict_proba(x).argmax(axis=1)
+        for i in np.unique(labels):
+            ends[i].append(x[np.flatnonzero(labels == i)[-1]])
+    return np.array([np.mean(e, axis=0) if e else hsmm.means_[i] for i, e in enumerate(ends)])
+
+
+def rotation_between(u, v) -> np.ndarray:
+    """The rotation of smallest angle taking the direction of u to that of v (D >= 1)."""
+    u = np.asarray(u, float) / np.linalg.norm(u)
+    v = np.asarray(v, float) / np.linalg.norm(v)
+    D = len(u)
+    c = float(np.clip(u @ v, -1.0, 1.0))
+    w = v - c * u
+    if np.linalg.norm(w) < 1e-12:
+        if c > 0 or D == 1:
+            return np.eye(D) * (1.0 if c > 0 else -1.0)
+        w = np.eye(D)[np.argmin(np.abs(u))]       # u and v opposite: turn by pi in some plane
+        w = w - (w @ u) * u
+    w /= np.linalg.norm(w)
+    s = math.sqrt(max(0.0, 1.0 - c * c))
+    return np.eye(D) + s * (np.outer(w, u) - np.outer(u, w)) + (c - 1.0) * (np.outer(u, u) + np.outer(w, w))
+
+
+# -- validation -----------------------------------------------------------------------------------
+def _check_period(dt) -> float:
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)):
+        raise TypeError(f"dt must be a number of seconds, got {type(dt).__name__} {dt!r}")
+    dt = float(dt)
+    if not math.isfinite(dt) or dt <= 0:
+        raise ValueError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+    return dt
+
+
+def _check_demos(demos, dt):
+    from .learning._checks import check_demonstrations
+
+    dt = _check_period(dt)
+    demos = check_demonstrations(demos)
+    short = [m for m, x in enumerate(demos) if len(x) < 2]
+    if short:
+        raise ValueError(f"demonstrations {short} have fewer than 2 samples (no velocity)")
+    return demos, dt
+
+
+def _check_point(x, D, name) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.shape != (D,):
+        raise ValueError(f"{name} must have shape ({D},), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} contains NaN or inf: {x}")
+    return x.copy()
+
+
+def _check_count(n, name) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {n!r}")
+    return int(n)
+
+
+def _check_holds(hold) -> list[tuple[int, int]]:
+    if hold is None:
+        return []
+    out = []
+    for interval in hold:
+        try:
+            first, last = interval
+        except (TypeError, ValueError):
+            raise ValueError(f"a hold must be a (first, last) pair of steps, got {interval!r}") from None
+        first, last = _check_count(first, "hold first step"), _check_count(last, "hold last step")
+        if last < first:
+            raise ValueError(f"a hold interval must have last >= first, got {interval!r}")
+        out.append((first, last))
+    return out
+
