@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from hsmm_drake.io import save_model
 from hsmm_drake.recording import record_point_reproductions
 from hsmm_drake.scenes.s_shape import PAPER_MECHANISMS, SShapeConfig, evaluate, learn
 from hsmm_drake.scenes.s_shape_plots import figure2, sweep_figure
@@ -58,16 +57,16 @@ def main(argv=None):
                "metrics": args.out / "metrics.json", "model": args.out / "s_shape_model.npz"}
     figure2(skill, results, config, outputs["figure"])
     sweep_figure(sweep, outputs["sweep"])
-    save_model(outputs["model"], skill.hsmm, skill.systems, {"dt": skill.dt, "shape": config.shape})
+    skill.save(outputs["model"], {"shape": config.shape})
     metrics = {
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
         "units": "mm (LASA data); iterations are steps of dt = %.5f s" % skill.dt,
-        "learning": {"seconds": skill.learn_seconds, "duration_means_steps": skill.hsmm.duration_means_.tolist(),
+        "learning": {"seconds": skill.fit_report["seconds"], "duration_means_steps": skill.hsmm.duration_means_.tolist(),
                      "duration_sd_steps": np.sqrt(skill.hsmm.duration_vars_).tolist(),
                      "em_stop": skill.hsmm.monitor_.stop_reason, "dmax": skill.hsmm.dmax_,
-                     "max_sym_eig": skill.systems.max_symmetric_eigenvalues().tolist(),
-                     "max_sym_eig_least_squares": np.linalg.eigvalsh(
-                         0.5 * (skill.systems.A_init + np.swapaxes(skill.systems.A_init, 1, 2))).max(axis=1).tolist()},
+                     "stability": skill.stability, "fit_report": skill.fit_report,
+                     "contraction_rates": skill.systems.contraction_rates().tolist(),
+                     "lyapunov": None if skill.systems.lyapunov is None else skill.systems.lyapunov.tolist()},
         "experiment_seconds": experiment_s,
         "mechanisms": {r["name"]: r["metrics"] for r in results},
         "hsmm_form_rmse_normal": form_comparison,
@@ -84,7 +83,8 @@ def main(argv=None):
         m = r["metrics"]
         print(f"{r['name']:9s} {m['rmse_normal']:7.2f} {m['end_distance_normal']:6.2f} {m['end_distance_perturbed']:7.2f} "
               f"{m['skipped_fraction_perturbed']:10.2f} {m['path_error_perturbed']:11.2f}")
-    print(f"(mm; 12 reproductions in {experiment_s:.2f} s after {skill.learn_seconds:.2f} s of learning)")
+    print(f"(mm; 12 reproductions in {experiment_s:.2f} s after {skill.fit_report['seconds']:.2f} s of learning; "
+          f"{skill.stability} systems)")
     for name, p in outputs.items():
         print(f"{name}: {p}")
 

@@ -18,9 +18,12 @@ def _m(results, name):
     return results[name]["metrics"]
 
 
-def test_learned_systems_keep_the_stability_guarantee(experiment):
-    skill, config, _ = experiment
-    assert np.all(skill.systems.max_symmetric_eigenvalues() <= -config.eps * (1 - 1e-9))
+def test_learned_systems_keep_the_stability_guarantee_and_arrive(experiment):
+    skill, config, results = experiment
+    assert np.all(skill.systems.contraction_rates() <= -skill.systems.eps * (1 - 1e-9))
+    for name in PAPER_MECHANISMS:
+        X, _ = skill.rollout(name, n_steps=5 * config.n_samples, hold=[config.hold])
+        assert np.linalg.norm(X[-1] - skill.goal) < 0.5, name
 
 
 def test_without_perturbation_every_mechanism_but_thmm_draws_the_s_and_thmm_is_worst(experiment):

@@ -111,13 +111,14 @@ def test_point_plant_integrates_and_holds():
 
 @pytest.mark.parametrize("name", ["hsmm", "gmm", "generalized"])
 def test_closed_loop_diagram_equals_a_plain_numpy_loop(name):
-    from hsmm_drake.scenes.s_shape import LearnedSkill, reproduce
     from hsmm_drake.learning.stable_ds import LinearSystems
+    from hsmm_drake.scenes.s_shape import reproduce
+    from hsmm_drake.skill import Skill
     model = left_right_hsmm(K=3)
     A = np.array([-2.0 * np.eye(2)] * 3)
     b = -np.einsum("kij,kj->ki", A, model.means_)
     systems = LinearSystems(A=A, b=b, A_init=A, b_init=b, eps=1e-3, solver="test")
-    skill = LearnedSkill([], 0.05, model, systems, np.vstack([model.means_[0] + 0.3] * 2), 0.0)
+    skill = Skill(model, systems, 0.05, model.means_[0] + 0.3, 60)
     X, H = reproduce(skill, make_weighting(name, model, **_options(name)), 60, [(10, 20)])
     w = make_weighting(name, model, **_options(name))
     x = model.means_[0] + 0.3

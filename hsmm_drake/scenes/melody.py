@@ -14,7 +14,8 @@ from pydrake.multibody.parsing import AddDirectives, ModelDirective
 
 from ..systems.button_monitor import ButtonMonitor
 from ..systems.teacher import KinestheticTeacher, TeacherPath
-from .robot_task import WEIGHTINGS, RobotSkill, hold, learn_skill, reproduce
+from ..skill import Skill
+from .robot_task import WEIGHTINGS, hold, learn_skill, reproduce
 from .wam import WamScenario
 
 BUTTONS = ("button_white", "button_red", "button_blue")       # the melody's order
@@ -79,7 +80,7 @@ def record_demonstrations(config: MelodyConfig):
     return KinestheticTeacher(teacher_path(config), seed=config.seed).record(melody_scenario(), config.n_demos)
 
 
-def learn(config: MelodyConfig, raw_demos=None, control_period=None) -> RobotSkill:
+def learn(config: MelodyConfig, raw_demos=None, control_period=None) -> Skill:
     """HSMM (K = 11) and stable systems that contract at >= eps towards their segments' ends.
 
     With the default eps = 3/s (time constant 1/3 s) a time-driven weighting that has moved on
@@ -113,7 +114,7 @@ def melody_timing(presses, releases) -> dict:
     return out
 
 
-def run_melody(skill: RobotSkill, config: MelodyConfig, weighting: str, hold_start=None, hold_duration=None,
+def run_melody(skill: Skill, config: MelodyConfig, weighting: str, hold_start=None, hold_duration=None,
                meshcat=None) -> dict:
     """One reproduction on the WAM; returns the logs and the melody's timing."""
     w1, w2 = WEIGHTINGS[weighting]
@@ -132,7 +133,7 @@ def run_melody(skill: RobotSkill, config: MelodyConfig, weighting: str, hold_sta
 
 def sweep_worker(job: dict) -> dict:
     """A sweep run in a worker process: loads the model file, runs, returns plain data."""
-    skill = RobotSkill.load(job["model"])
+    skill = Skill.load(job["model"])
     config = MelodyConfig(**job.get("config", {}))
     result = run_melody(skill, config, job["weighting"], job["hold_start"], job["hold_duration"])
     timing = result["timing"]

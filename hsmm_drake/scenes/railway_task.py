@@ -46,7 +46,8 @@ from ..railway import DEFAULT_TRACK, MODEL_NAME, RailwayTrack, default_railway, 
 from ..systems.bank import LinearSystemBank
 from ..systems.teacher import KinestheticTeacher, TeacherPath
 from ..systems.track_monitor import TrackMonitor, add_grasp
-from .robot_task import WEIGHTINGS, RobotSkill, hold, learn_skill, weighter_for
+from ..skill import Skill
+from .robot_task import WEIGHTINGS, hold, learn_skill, weighter_for
 from .wam import WamScenario, build_wam_diagram, scene_directives
 
 GRASP_FRAME = "pusher::tip"
@@ -222,7 +223,7 @@ def record_demonstrations(config: RailwayConfig):
     return teacher.record(scenario, config.n_demos, add_to_plant=rig.add_grasp)
 
 
-def learn(config: RailwayConfig, raw_demos=None, control_period=None) -> RobotSkill:
+def learn(config: RailwayConfig, raw_demos=None, control_period=None) -> Skill:
     """HSMM (K = 8) and stable linear systems fitted as in the paper: b_i free, eps = 1e-3.
 
     Chosen by measurement on the normal (unperturbed) reproductions from the same two
@@ -258,7 +259,7 @@ def learn(config: RailwayConfig, raw_demos=None, control_period=None) -> RobotSk
 # Reproduction.
 # ---------------------------------------------------------------------------------------------
 
-def build_railway_diagram(skill: RobotSkill, config: RailwayConfig, weighting: str, perturbations=(),
+def build_railway_diagram(skill: Skill, config: RailwayConfig, weighting: str, perturbations=(),
                           meshcat=None, control_period: float = 0.002):
     w1, w2 = WEIGHTINGS[weighting]
     scenario = railway_scenario(perturbations, control_period)
@@ -268,7 +269,7 @@ def build_railway_diagram(skill: RobotSkill, config: RailwayConfig, weighting: s
                              **rig.hooks())
 
 
-def run_railway(skill: RobotSkill, config: RailwayConfig, weighting: str, hold_start=None,
+def run_railway(skill: Skill, config: RailwayConfig, weighting: str, hold_start=None,
                 hold_duration=None, meshcat=None, duration: float | None = None) -> dict:
     """One reproduction with the train in the hand; returns the logs and the track's verdict."""
     perturbations = [] if hold_start is None else [hold(hold_start, hold_duration)]
@@ -352,7 +353,7 @@ def summary_line(job: dict, track_res: dict) -> str:
 
 def sweep_worker(job: dict) -> dict:
     """A sweep run in a worker process: loads the model file, runs, returns plain data."""
-    skill = RobotSkill.load(job["model"])
+    skill = Skill.load(job["model"])
     config = RailwayConfig(**job.get("config", {}))
     result = run_railway(skill, config, job["weighting"], job["hold_start"], job["hold_duration"])
     return {**job, "track": result["track"], "summary": summary_line(job, result["track"])}

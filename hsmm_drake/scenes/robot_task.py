@@ -3,17 +3,13 @@ reproduce it on the WAM with a weighting, and run sweeps of perturbed reproducti
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing
 import time
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from ..io import load_model, save_model
-from ..learning import GaussianHSMM
-from ..learning.stable_ds import LinearSystems, fit_stable_linear_systems
+from ..skill import Skill
 from ..systems.bank import LinearSystemBank
 from ..systems.perturbation import PerturbationConfig
 from ..systems.weighter import HsmmWeighter
@@ -23,68 +19,31 @@ from .wam import WamScenario, build_wam_diagram
 WEIGHTINGS = {"thsmm": (0.0, 1.0), "gmm": (1.0, 0.0), "hsmm": (1.0, 1.0)}
 
 
-@dataclasses.dataclass
-class RobotSkill:
-    """A skill learned from demonstrations of 3-D end-effector positions."""
-    demos: list                 # downsampled demonstrations, (N_m, 3) each
-    dt: float                   # their sample period = the weighter's period (s)
-    hsmm: GaussianHSMM
-    systems: LinearSystems
-
-    def save(self, path) -> Path:
-        return save_model(path, self.hsmm, self.systems, {"dt": self.dt})
-
-    @classmethod
-    def load(cls, path) -> "RobotSkill":
-        hsmm, systems, meta = load_model(path)
-        if systems is None or "dt" not in meta:
-            raise ValueError(f"{path} holds no linear systems or no sample period 'dt'")
-        return cls([], float(meta["dt"]), hsmm, systems)
-
-
-def segment_ends(hsmm: GaussianHSMM, demos) -> np.ndarray:
-    """(K, D): where each state's segment ends, averaged over the demonstrations.
-
-    The end of state i in a demonstration is its last sample with i the most probable state;
-    a state that is never the most probable gets its mean.
-    """
-    ends = [[] for _ in range(hsmm.n_states)]
-    for x in demos:
-        labels = hsmm.predict_proba(x).argmax(axis=1)
-        for i in np.unique(labels):
-            ends[i].append(x[np.flatnonzero(labels == i)[-1]])
-    return np.array([np.mean(e, axis=0) if e else hsmm.means_[i] for i, e in enumerate(ends)])
-
-
 def learn_skill(raw_demos, control_period: float, n_states: int, downsample: int, reg: float = 1e-4,
                 eps: float = 1e-3, formulation: str = "per_state", n_iter: int = 300,
-                attractors: str = "segment_ends") -> RobotSkill:
-    """HSMM by EM and stable linear systems on demonstrations taken every ``downsample`` samples.
+                attractors: str = "segment_ends") -> Skill:
+    """A :class:`~hsmm_drake.skill.Skill` learned from demonstrations taken every ``downsample`` samples.
 
+    The robot skills use the via-point formulation: each linear system contracts towards its own
+    point and the last one towards the goal (the demonstrations' mean end), so every weighting
+    whose weights end on the last state arrives there (see :mod:`hsmm_drake.skill`).
     ``reg`` (m^2) is added to every output covariance: 1e-4 gives each Gaussian at least 1 cm of
     spread, the order of the compliant arm's tracking error, so that a position-driven weighting
     does not switch to a wrong state because the arm is a centimetre off the demonstrations.
     ``attractors="segment_ends"`` makes each linear system contract towards the point where its
-    state's segment ends (b_i = -A_i x*_i), so that a time-driven weighting that has moved on
-    pulls the arm straight towards the current via point; ``"free"`` leaves b_i free.
+    state's segment ends, so that a time-driven weighting that has moved on pulls the arm
+    straight towards the current via point; ``"free"`` leaves the b_i free.
     """
     demos = [np.asarray(x, dtype=float)[::downsample] for x in raw_demos]
-    dt = control_period * downsample
-    hsmm = GaussianHSMM(n_states, reg=reg, n_iter=n_iter).fit(demos)
-    velocities = [np.gradient(x, dt, axis=0) for x in demos]
-    weights = [hsmm.predict_proba(x) for x in demos]
-    if attractors not in ("segment_ends", "free"):
-        raise ValueError(f"unknown attractors {attractors!r}; valid: 'segment_ends', 'free'")
-    target = segment_ends(hsmm, demos) if attractors == "segment_ends" else None
-    systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, formulation=formulation,
-                                        target=target)
-    return RobotSkill(demos, dt, hsmm, systems)
+    return Skill.fit(demos, control_period * downsample, n_states, stability="via_points", eps=eps,
+                     formulation=formulation, attractors=attractors,
+                     hsmm_options={"reg": reg, "n_iter": n_iter})
 
 
 CORNERS = {(1.0, 0.0): "gmm", (1.0, 1.0): "hsmm", (0.0, 1.0): "thsmm"}
 
 
-def weighter_for(skill: RobotSkill, w1: float, w2: float, form: str = "occupancy") -> HsmmWeighter:
+def weighter_for(skill: Skill, w1: float, w2: float, form: str = "occupancy") -> HsmmWeighter:
     """The generalized weighting (eq. 6), as the paper uses on the robot.
 
     At the corners (GMM, HSMM, tHSMM) the equal, faster dedicated filters are used (the tests
@@ -104,7 +63,7 @@ def hold(start: float, duration: float) -> PerturbationConfig:
     return PerturbationConfig(kind="hold", start=start, duration=duration)
 
 
-def reproduce(skill: RobotSkill, scenario: WamScenario, w1: float, w2: float, duration: float,
+def reproduce(skill: Skill, scenario: WamScenario, w1: float, w2: float, duration: float,
               add_monitors: Callable | None = None, meshcat=None):
     """Simulate one reproduction; returns (WamDiagram, Simulator) after ``duration`` seconds."""
     built = build_wam_diagram(scenario, weighter=weighter_for(skill, w1, w2),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -11,51 +10,40 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from ..data import load_lasa
-from ..learning import GaussianHSMM
-from ..learning.stable_ds import LinearSystems, fit_stable_linear_systems
 from ..metrics import densify, distance_to_path, rmse, skipped_fraction
-from ..systems.bank import LinearSystemBank
+from ..skill import Skill
 from ..systems.point_plant import KinematicPointPlant
-from ..systems.weighter import HsmmWeighter
-from ..weighting import make_weighting
 
 PAPER_MECHANISMS = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm")
 
 
 @dataclasses.dataclass
 class SShapeConfig:
-    """Settings of the experiment; the defaults are the paper's."""
+    """Settings of the experiment; the defaults are the paper's (K = 6, T = 200, hold 95-160 of 260)."""
     shape: str = "Sshape"
     n_samples: int = 200               # T of a normal reproduction
     n_states: int = 6
     hold: tuple[int, int] = (95, 160)  # iterations during which the point is held
     n_steps_perturbed: int = 260
     form: str = "occupancy"            # the HSMM forward variable's form
-    formulation: str = "per_state"     # stable-systems fit
-    eps: float = 1e-3
+    stability: str = "via_points"      # Skill.fit's formulation; see the README (the S moves away from
+                                       # its goal in every quadratic sense: a certificate costs 26 % RMSE)
+    formulation: str = "blended"       # stable-systems fit
+    eps: float | None = None           # contraction margin (1/s); None: Skill.fit's default
     skip_tolerance: float = 0.1        # of the demonstrations' bounding-box diagonal
     seed: int = 0
 
 
-@dataclasses.dataclass
-class LearnedSkill:
-    demos: list
-    dt: float
-    hsmm: GaussianHSMM
-    systems: LinearSystems
-    mean_demo: np.ndarray
-    learn_seconds: float
-
-
-def learn(config: SShapeConfig) -> LearnedSkill:
+def learn(config: SShapeConfig) -> Skill:
     """Fit the shared HSMM and the shared stable linear systems from the demonstrations."""
-    t0 = time.perf_counter()
     demos, dt = load_lasa(config.shape, config.n_samples)
-    hsmm = GaussianHSMM(config.n_states).fit(demos)
-    velocities = [np.gradient(x, dt, axis=0) for x in demos]
-    weights = [hsmm.predict_proba(x) for x in demos]
-    systems = fit_stable_linear_systems(demos, velocities, weights, eps=config.eps, formulation=config.formulation)
-    return LearnedSkill(demos, dt, hsmm, systems, np.mean(demos, axis=0), time.perf_counter() - t0)
+    return Skill.fit(demos, dt, config.n_states, stability=config.stability, eps=config.eps,
+                     formulation=config.formulation, form=config.form)
+
+
+def mean_demo(skill: Skill) -> np.ndarray:
+    """The demonstrations' mean path (they all have T samples)."""
+    return np.mean(skill.demos, axis=0)
 
 
 def mechanism_options(name: str, config: SShapeConfig, w1=None, w2=None) -> dict:
@@ -66,24 +54,22 @@ def mechanism_options(name: str, config: SShapeConfig, w1=None, w2=None) -> dict
     return {}
 
 
-def build_diagram(skill: LearnedSkill, weighting, x0, n_steps_hold=()):
-    """Weighter -> bank -> kinematic point, with loggers of the position and the weights."""
+def build_diagram(skill: Skill, weighting, x0, n_steps_hold=()):
+    """The skill's policy (weighter -> bank) closing the loop on a kinematic point, with loggers of
+    the position and the weights."""
     builder = DiagramBuilder()
-    weighter = builder.AddNamedSystem("weighter", HsmmWeighter(weighting, skill.dt))
-    bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(skill.systems))
+    policy = builder.AddNamedSystem("policy", skill.policy(weighting))
     plant = builder.AddNamedSystem("point", KinematicPointPlant(x0, skill.dt, n_steps_hold))
-    builder.Connect(plant.GetOutputPort("position"), weighter.GetInputPort("position"))
-    builder.Connect(plant.GetOutputPort("position"), bank.GetInputPort("position"))
-    builder.Connect(weighter.GetOutputPort("weights"), bank.GetInputPort("weights"))
-    builder.Connect(bank.GetOutputPort("velocity_command"), plant.GetInputPort("velocity_command"))
+    builder.Connect(plant.GetOutputPort("position"), policy.GetInputPort("position"))
+    builder.Connect(policy.GetOutputPort("velocity_command"), plant.GetInputPort("velocity_command"))
     x_log = LogVectorOutput(plant.GetOutputPort("position"), builder, skill.dt)
-    h_log = LogVectorOutput(weighter.GetOutputPort("weights"), builder, skill.dt)
+    h_log = LogVectorOutput(policy.GetOutputPort("weights"), builder, skill.dt)
     return builder.Build(), x_log, h_log
 
 
-def reproduce(skill: LearnedSkill, weighting, n_steps: int, hold=()):
-    """Run one reproduction from the demonstrations' mean start; returns X (T, D), H (T, K)."""
-    diagram, x_log, h_log = build_diagram(skill, weighting, skill.mean_demo[0], hold)
+def reproduce(skill: Skill, weighting, n_steps: int, hold=()):
+    """Run one reproduction in Drake from the demonstrations' mean start; returns X (T, D), H (T, K)."""
+    diagram, x_log, h_log = build_diagram(skill, weighting, skill.start, hold)
     simulator = Simulator(diagram)
     simulator.Initialize()
     simulator.AdvanceTo((n_steps - 0.5) * skill.dt)
@@ -93,19 +79,19 @@ def reproduce(skill: LearnedSkill, weighting, n_steps: int, hold=()):
     return X, H
 
 
-def evaluate(skill: LearnedSkill, config: SShapeConfig, name: str, w1=None, w2=None) -> dict:
+def evaluate(skill: Skill, config: SShapeConfig, name: str, w1=None, w2=None) -> dict:
     """Normal and perturbed reproductions of one mechanism and their metrics."""
     opts = mechanism_options(name, config, w1, w2)
-    normal = reproduce(skill, make_weighting(name, skill.hsmm, **opts), config.n_samples)
-    perturbed = reproduce(skill, make_weighting(name, skill.hsmm, **opts), config.n_steps_perturbed, [config.hold])
+    normal = reproduce(skill, skill.weighting(name, **opts), config.n_samples)
+    perturbed = reproduce(skill, skill.weighting(name, **opts), config.n_steps_perturbed, [config.hold])
     return {"name": name, "normal": normal, "perturbed": perturbed,
             "metrics": reproduction_metrics(skill, config, normal, perturbed)}
 
 
-def reproduction_metrics(skill: LearnedSkill, config: SShapeConfig, normal, perturbed) -> dict:
+def reproduction_metrics(skill: Skill, config: SShapeConfig, normal, perturbed) -> dict:
     X, _ = normal
     Xp, Hp = perturbed
-    path = skill.mean_demo
+    path = mean_demo(skill)
     span = np.linalg.norm(np.ptp(np.vstack(skill.demos), axis=0))
     tol = config.skip_tolerance * span
     first, last = config.hold

@@ -25,7 +25,8 @@ from _breakdown import time_reproduction as timed
 
 from hsmm_drake.scenes.melody import (MelodyConfig, add_button_monitor, learn, melody_scenario, run_melody,
                                       sweep_jobs, sweep_worker, white_release_time)
-from hsmm_drake.scenes.robot_task import WEIGHTINGS, RobotSkill, run_parallel, weighter_for
+from hsmm_drake.scenes.robot_task import WEIGHTINGS, run_parallel, weighter_for
+from hsmm_drake.skill import Skill
 from hsmm_drake.scenes.wam import build_wam_diagram
 from hsmm_drake.systems.bank import LinearSystemBank
 
@@ -59,7 +60,7 @@ def main(argv=None):
         model = skill.save(Path(tmp.name) / "melody_model.npz")
         print(f"learned in {time.perf_counter() - t0:.1f} s")
     else:
-        model, skill = args.model, RobotSkill.load(args.model)
+        model, skill = args.model, Skill.load(args.model)
 
     time_reproduction(skill, 1.0)                          # warm up (imports, numba caches)
     timings = [time_reproduction(skill, duration) for _ in range(args.repeats)]

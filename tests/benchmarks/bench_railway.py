@@ -25,7 +25,8 @@ from _breakdown import time_reproduction as timed
 
 from hsmm_drake.scenes.railway_task import (RailwayConfig, build_railway_diagram, learn, run_railway,
                                             sweep_jobs, sweep_worker)
-from hsmm_drake.scenes.robot_task import RobotSkill, run_parallel
+from hsmm_drake.scenes.robot_task import run_parallel
+from hsmm_drake.skill import Skill
 
 
 def time_reproduction(skill, config, weighting="gmm", control_period=0.002):
@@ -56,7 +57,7 @@ def main(argv=None):
         model = skill.save(Path(tmp.name) / "railway_model.npz")
         print(f"learned in {time.perf_counter() - t0:.1f} s")
     else:
-        model, skill = args.model, RobotSkill.load(args.model)
+        model, skill = args.model, Skill.load(args.model)
 
     time_reproduction(skill, config)                       # warm up (imports, numba caches)
     timings = [time_reproduction(skill, config, control_period=args.control_period) for _ in range(args.repeats)]
