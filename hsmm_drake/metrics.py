@@ -104,3 +104,35 @@ def dtw_distance(X: np.ndarray, reference: np.ndarray, n: int = 250) -> float:
     """DTWD: the dynamic-time-warping distance (sum of matched Euclidean distances) between two
     trajectories resampled to n points: D(i, j) = |p_i - q_j| + min(D(i-1, j), D(i, j-1), D(i-1, j-1))."""
     return float(_dtw_loops(resample_path(X, n), resample_path(reference, n)))
+
+
+def path_progress(X: np.ndarray, path: np.ndarray, spacing: float | None = None) -> np.ndarray:
+    """(N,) arc length along ``path`` reached by each point of X: the running maximum of the arc
+    length of X's nearest point on the (densified) path, so a shortcut counts as progress and a
+    return does not undo it."""
+    path = np.asarray(path, dtype=float)
+    s_path = arc_length(path)
+    dense = densify(path, spacing or max(s_path[-1], 1e-12) / 2000.0)
+    s = arc_length(dense)
+    nearest = np.empty(len(X), dtype=int)
+    for start in range(0, len(X), 512):                 # chunks bound the (chunk, M) distance matrix
+        block = np.asarray(X[start:start + 512], dtype=float)
+        nearest[start:start + len(block)] = np.argmin(
+            np.sum((block[:, None, :] - dense[None, :, :]) ** 2, axis=2), axis=1)
+    return np.maximum.accumulate(s[nearest])
+
+
+def timing_lag(X_perturbed: np.ndarray, X_normal: np.ndarray, path: np.ndarray, hold: tuple[int, int]) -> float:
+    """How far the perturbed reproduction is behind the unperturbed one after a hold, as a fraction
+    of the hold: over the hold's length of steps after its release, the mean of n - t(n), t(n) the
+    step at which the unperturbed run had made the progress the perturbed one has at step n.
+    1: delayed by the whole hold (the GMM resumes); 0: on time (caught up); < 0: ahead."""
+    first, last = (int(v) for v in hold)
+    length = last - first + 1
+    s_normal = path_progress(X_normal, path)
+    s_perturbed = path_progress(X_perturbed, path)
+    n = np.arange(last, min(last + length, len(X_perturbed)))
+    if len(n) == 0:
+        raise ValueError("the perturbed reproduction ends before the hold is released")
+    t = np.interp(s_perturbed[n - 1], s_normal, np.arange(1, len(X_normal) + 1))
+    return float(np.mean(n - t) / length)

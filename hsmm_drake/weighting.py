@@ -23,11 +23,11 @@ import math
 import numpy as np
 from scipy.special import logsumexp
 
-from . import _kernels
+from . import _clock_kernel, _kernels
 from .learning import GaussianHMM, GaussianHSMM, GaussianMixture
 from .learning.gaussian import GaussianSet
 
-MECHANISMS = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized")
+MECHANISMS = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized", "timespace")
 HSMM_FORMS = ("occupancy", "paper")
 DEFAULT_HSMM_FORM = "occupancy"
 _MAX_EXP = 700.0
@@ -264,6 +264,86 @@ class GeneralizedWeighting(Weighting):
         return new_state, h
 
 
+class TimeSpaceWeighting(Weighting):
+    """The time-space knob: ``time = lam`` in [0, 1] says how much the task cares about time.
+
+    Two experts share the HSMM: the spatial one, the GMM posterior ``hs_i ~ N_i(x)`` (eq. 3), and
+    the temporal one, a duration clock (the tHSMM recursion over state and remaining duration:
+    durations and transitions, no position). The weights are their mixture,
+
+        h_i = ((1 - lam_i) hs_i + lam_i ht_i) / sum_k ((1 - lam_k) hs_k + lam_k ht_k),
+
+    and the clock counts time only as much as lam says (:mod:`hsmm_drake._clock_kernel`): once
+    it is more than one state ahead of the position it ticks at rate lam (it waits, in part, for
+    the arm), and it does not start a segment of a state that cares more about time than the
+    state the position is in before the position gets there.
+
+    - ``lam = 0`` is the GMM weighting and ``lam = 1`` the tHSMM weighting, exactly (at the
+      corners the same kernels compute the same numbers).
+    - Monotone by construction: the clock's tick rate ``lam + (1 - lam) free`` grows with lam, so
+      during a hold its progress grows with lam, and the weights move from the held state (GMM)
+      towards the clock's in proportion to lam. The reproduction's skip and lag after a hold are
+      measured (tests/benchmarks/bench_knob.py).
+    - ``lam`` may be one value per state (K,): a hold in a space-driven part then delays the
+      whole rest of the task and a hold in a time-driven part is caught up.
+    - Each expert is a proper normalised filter and so is the mixture; a step costs O(K dmax + K^2).
+
+    Where is the HSMM? Its weights are the normalised *product* of the position likelihood and a
+    duration prediction that is itself conditioned on all past positions; the knob *mixes* the two
+    experts' posteriors, and its clock never weighs a position. A product is not a mixture of its
+    factors (where the experts disagree, as during a hold, the product is confined to states both
+    allow and the mixture is not), so the HSMM is not a point of this family; it stays its own
+    mechanism. Measured under the paper's hold, it behaves like a small lam (README).
+    """
+
+    name = "timespace"
+
+    def __init__(self, gaussians: GaussianSet, startprob, transmat, duration_pmf, time, horizon: float = 3.0):
+        k = gaussians.n_states
+        lam = np.asarray(time, dtype=float)
+        if lam.ndim == 0:
+            lam = np.full(k, float(lam))
+        if lam.shape != (k,) or not np.all(np.isfinite(lam)) or np.any((lam < 0) | (lam > 1)):
+            raise ValueError(f"time must be a number in [0, 1] or {k} such numbers (one per state), got {time!r}")
+        self.gaussians, self.time = gaussians, lam
+        self.clock = HSMMWeighting(gaussians, startprob, transmat, duration_pmf, transition_only=True)
+        self.phases = state_phases(self.clock, horizon)
+        order = np.argsort(self.phases, kind="stable")
+        previous = np.empty(k, dtype=int)
+        previous[order] = order[np.maximum(np.arange(k) - 1, 0)]
+        self._behind_of = np.ascontiguousarray(self.phases[:, None] < self.phases[None, :], dtype=float)
+        self._free_of = np.ascontiguousarray(self.phases[:, None] >= self.phases[previous][None, :], dtype=float)
+        self._thsmm = bool(np.all(lam == 1.0))
+        self._gmm = bool(np.all(lam == 0.0))
+        super().__init__(k, gaussians.n_dims)
+
+    def initial_state(self):
+        return self.clock.initial_state()
+
+    def advance(self, state, x):
+        if self._thsmm:                          # the corners compute what their filters compute
+            return self.clock.advance(state, x)
+        log_b = self.gaussians.log_pdf_one(x)
+        clock = self.clock
+        new, h = _clock_kernel.timespace_step(state.reshape(clock.n_states, clock.dmax), log_b, self.time,
+                                              self._behind_of, self._free_of, clock.transmat, clock.pmf)
+        return new.ravel(), (_kernels.softmax(log_b) if self._gmm else h)
+
+
+def state_phases(clock: "HSMMWeighting", horizon: float = 3.0) -> np.ndarray:
+    """(K,) the mean step at which each state holds the tHSMM clock's weight (its phase)."""
+    n = max(2, int(np.ceil(horizon * _expected_steps(clock))))
+    H = clock.run(np.zeros((n, clock.n_dims)))
+    mass = H.sum(axis=0)
+    steps = np.arange(1, n + 1, dtype=float)
+    return np.where(mass > 0, (steps @ H) / np.maximum(mass, 1e-300), float(n))
+
+
+def _expected_steps(clock) -> float:
+    means = clock.pmf @ np.arange(1, clock.dmax + 1, dtype=float)
+    return float(means.sum())
+
+
 def _hsmm_of(model, name):
     if not isinstance(model, GaussianHSMM):
         raise ValueError(f"the {name!r} weighting needs a GaussianHSMM, got {type(model).__name__}")
@@ -303,10 +383,11 @@ def make_weighting(name: str, model, **options) -> Weighting:
     """Build a weighting mechanism from its name and a fitted model.
 
     Args:
-        name: one of "time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized".
+        name: one of "time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized", "timespace".
         model: a fitted GaussianMixture, GaussianHMM or GaussianHSMM; its output Gaussians are shared.
         options: ``n_steps``, ``sigma`` (time); ``form``, ``dmax``, ``duration_scale`` (hsmm, thsmm,
-            generalized); ``w1``, ``w2`` (generalized).
+            generalized); ``w1``, ``w2`` (generalized); ``time`` (timespace: a number in [0, 1], or
+            one per state; ``dmax``, ``duration_scale`` too).
     """
     if name not in MECHANISMS:
         raise ValueError(f"unknown weighting mechanism {name!r}; valid names: {', '.join(MECHANISMS)}")
@@ -327,6 +408,11 @@ def make_weighting(name: str, model, **options) -> Weighting:
         form = options.pop("form", DEFAULT_HSMM_FORM)
         w = HSMMWeighting(gaussians, hsmm.startprob_, hsmm.transmat_, _pmf(hsmm, options),
                           transition_only=name == "thsmm", form=form)
+    elif name == "timespace":
+        hsmm = _hsmm_of(model, name)
+        if "time" not in options:
+            raise ValueError("the 'timespace' weighting needs time=lam (a number in [0, 1], or one per state)")
+        w = TimeSpaceWeighting(gaussians, hsmm.startprob_, hsmm.transmat_, _pmf(hsmm, options), options.pop("time"))
     else:
         hsmm = _hsmm_of(model, name)
         if "w1" not in options or "w2" not in options:
