@@ -60,12 +60,12 @@ import json
 import math
 import os
 import secrets
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._npz import ArchiveError, read_npz
 from .learning._checks import check_params, check_positive
 from .learning._em import check_em_settings
 from .learning.hsmm import GaussianHSMM
@@ -86,6 +86,13 @@ _SYSTEM_KEYS = (*_SYSTEM_ARRAYS, "systems_eps", "systems_solver")
 _SYSTEM_OPTIONAL = ("systems_goal", "systems_lyapunov", "systems_capture", "systems_step")
 _OPTIONAL = ("mean_length", *_SYSTEM_OPTIONAL)
 _KNOWN = frozenset(_REQUIRED + _SYSTEM_KEYS + _OPTIONAL)
+_KNOWN_FILES = _KNOWN
+# Ranges a model's numbers must lie in (checked on saving and loading, before anything is built):
+# beyond them the filters' quadratic forms and duration pmfs overflow, or their memory explodes.
+_MAX_STATES, _MAX_DIMS = 10_000, 1_000
+_MAX_DMAX, _MAX_FILTER = 1_000_000, 10_000_000        # dmax, and K * dmax (the HSMM filter's size)
+_MAX_ABS = 1e100                                      # means, systems, goal
+_DURATION_MEAN_MAX, _DURATION_VAR_RANGE = 1e9, (1e-6, 1e18)
 _HYPERPARAMETERS = ("dmax", "left_to_right", "reg", "min_duration_var", "right_censored", "n_iter", "tol",
                     "params", "init_params")
 _LEARNED = ("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_", "dmax_")
@@ -301,39 +308,16 @@ def _write_atomic(path: Path, entries: dict[str, np.ndarray]) -> None:
 
 
 def _read_entries(path: Path) -> dict[str, np.ndarray]:
-    """All entries of the archive, loaded without pickle; raises _Invalid on any problem."""
+    """All entries of the archive, read by the strict reader (:mod:`hsmm_drake._npz`: sizes are
+    checked before anything is allocated, nothing is unpickled); raises _Invalid on any problem."""
     if not path.exists():
         raise _Invalid("no such file")
     if not path.is_file():
         raise _Invalid("not a file")
-    if not zipfile.is_zipfile(path):
-        raise _Invalid("not an npz (zip) file")
     try:
-        npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise _Invalid(f"not a readable npz file ({err})") from None
-    if not isinstance(npz, np.lib.npyio.NpzFile):   # pragma: no cover - a zip always gives an NpzFile
-        raise _Invalid("not an npz (zip) file")
-    with npz:
-        names = list(npz.files)
-        unknown = sorted(set(names) - _KNOWN)
-        if unknown:
-            raise _Invalid(f"unexpected entries {unknown} (not an {FORMAT} version {VERSION} file?)")
-        entries = {}
-        for name in names:
-            try:
-                value = npz[name]
-            except ValueError as err:
-                if "pickle" in str(err):
-                    raise _Invalid(f"entry '{name}' holds an object array (pickled data), "
-                                   "which is never loaded") from None
-                raise _Invalid(f"entry '{name}' cannot be read ({err})") from None
-            except (OSError, EOFError, zipfile.BadZipFile, KeyError) as err:
-                raise _Invalid(f"entry '{name}' cannot be read ({err})") from None
-            if not isinstance(value, np.ndarray):
-                raise _Invalid(f"entry '{name}' is not a .npy array")
-            entries[name] = value
-    return entries
+        return read_npz(path, _KNOWN_FILES)
+    except ArchiveError as err:
+        raise _Invalid(str(err)) from None
 
 
 def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems | None, dict]:
@@ -358,6 +342,7 @@ def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems
         if not np.all(np.isfinite(arr)):
             raise _Invalid(f"{name} contains NaN or inf")
     dmax = _scalar(entries, "dmax", "iu", "an integer")
+    _check_ranges(arrays, int(dmax))
     hyper = _load_hyperparameters(_string(entries, "hyperparameters"))
     metadata = _loads(_string(entries, "metadata"), "metadata")
 
@@ -377,6 +362,30 @@ def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems
 
     systems = _load_systems(entries, arrays) if present else None
     return hsmm, systems, metadata
+
+
+def _check_ranges(arrays, dmax: int) -> None:
+    """Sizes and magnitudes a model can have (module constants), before anything is built."""
+    k, d = arrays["means"].shape
+    if k > _MAX_STATES or d > _MAX_DIMS:
+        raise _Invalid(f"K={k} states and D={d} dimensions exceed what a model file may hold "
+                       f"({_MAX_STATES}, {_MAX_DIMS})")
+    if not 1 <= dmax <= _MAX_DMAX or k * dmax > _MAX_FILTER:
+        raise _Invalid(f"dmax must be an integer >= 1 and <= {_MAX_DMAX} with K * dmax <= {_MAX_FILTER}, got {dmax}")
+    for name in ("means", "systems_A", "systems_b", "systems_A_init", "systems_b_init", "systems_goal"):
+        if name in arrays and arrays[name].size and np.abs(arrays[name]).max() > _MAX_ABS:
+            raise _Invalid(f"{name} has entries beyond +-{_MAX_ABS:g} (max |value| {np.abs(arrays[name]).max():.3g})")
+    means, variances = arrays["duration_means"], arrays["duration_vars"]
+    if means.size and not (means.min() >= 0 and means.max() <= _DURATION_MEAN_MAX):
+        raise _Invalid(f"duration_means must lie in [0, {_DURATION_MEAN_MAX:g}] steps, got {means.tolist()}")
+    low, high = _DURATION_VAR_RANGE
+    if variances.size and not (variances.min() >= low and variances.max() <= high):
+        raise _Invalid(f"duration_vars must be positive, within [{low:g}, {high:g}] steps^2, got {variances.tolist()}")
+    covars = arrays["covars"]
+    if covars.size:
+        scale = np.abs(covars).max()
+        if not 1e-200 < scale < 1e200:
+            raise _Invalid(f"covars have a magnitude of {scale:.3g}, out of [1e-200, 1e200]")
 
 
 def _check_header(entries) -> None:

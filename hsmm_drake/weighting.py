@@ -23,7 +23,7 @@ import math
 import numpy as np
 from scipy.special import logsumexp
 
-from . import _clock_kernel, _kernels
+from . import _clock_kernel, _kernels, _validate
 from .learning import GaussianHMM, GaussianHSMM, GaussianMixture
 from .learning.gaussian import GaussianSet
 
@@ -45,6 +45,26 @@ def _normalize_log(u: np.ndarray) -> np.ndarray:
 def _log(x):
     with np.errstate(divide="ignore"):
         return np.log(x)
+
+
+def log_densities(gaussians: GaussianSet, x: np.ndarray) -> np.ndarray:
+    """log N_i(x) for every state, usable for relative weighting at any finite x.
+
+    Far from every Gaussian (|x| ~ 1e160) every quadratic form overflows and every log-density is
+    -inf, which would make the weights 0/0. Then the limit of the weights as the point moves away is
+    used instead: all the probability on the Mahalanobis-nearest state(s). The returned values are
+    finite stand-ins with that ranking, ``-1e300 * q_i / q_min`` (q from scaled, overflow-free
+    quadratic forms; a state farther by a factor above 1.8 gets -inf).
+    """
+    log_b = gaussians.log_pdf_one(x)
+    if np.max(log_b) > -np.inf:
+        return log_b
+    diff = x[None, :] - gaussians.means
+    scale = np.max(np.abs(diff), axis=1, keepdims=True)
+    z = np.einsum("kij,kj->ki", gaussians._chol_inv, diff / scale)
+    log_q = 2.0 * np.log(scale[:, 0]) + np.log(np.sum(z * z, axis=1))
+    with np.errstate(over="ignore"):
+        return -1e300 * np.exp(log_q - log_q.min())
 
 
 def renewing_transmat(transmat: np.ndarray) -> np.ndarray:
@@ -135,7 +155,7 @@ class GMMWeighting(Weighting):
         return np.zeros(0)
 
     def advance(self, state, x):
-        return state, _kernels.softmax(self.gaussians.log_pdf_one(x))
+        return state, _kernels.softmax(log_densities(self.gaussians, x))
 
 
 class HMMWeighting(Weighting):
@@ -153,7 +173,7 @@ class HMMWeighting(Weighting):
         return np.zeros(self.n_states + 1)        # [h of the last step, started flag]
 
     def advance(self, state, x):
-        log_b = self._no_obs if self.transition_only else self.gaussians.log_pdf_one(x)
+        log_b = self._no_obs if self.transition_only else log_densities(self.gaussians, x)
         new = _kernels.hmm_advance(state, log_b, not self.transition_only, self.startprob, self.transmat)
         return new, new[:self.n_states]
 
@@ -167,7 +187,7 @@ class HSMMWeighting(Weighting):
 
     def __init__(self, gaussians: GaussianSet, startprob, transmat, duration_pmf, transition_only: bool = False,
                  form: str = DEFAULT_HSMM_FORM):
-        if form not in HSMM_FORMS:
+        if not isinstance(form, str) or form not in HSMM_FORMS:
             raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
         self.gaussians, self.transition_only, self.form = gaussians, transition_only, form
         self.name = "thsmm" if transition_only else "hsmm"
@@ -182,9 +202,18 @@ class HSMMWeighting(Weighting):
 
     def advance(self, state, x):
         pred = state.reshape(self.n_states, self.dmax)
-        log_b = None if self.transition_only else self.gaussians.log_pdf_one(x)
+        log_b = None if self.transition_only else log_densities(self.gaussians, x)
         new, h = _kernels.hsmm_step(pred, log_b, self.transmat, self.pmf, self.form == "paper")
         return new.ravel(), h
+
+
+def _unit_number(label, value) -> float:
+    """A real number in [0, 1]; bools and strings are refused (``w1=True`` is not 1.0)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{label} must be a number in [0, 1], got {type(value).__name__} {value!r}")
+    if not 0.0 <= float(value) <= 1.0:
+        raise ValueError(f"{label} must be a number in [0, 1], got {value!r}")
+    return float(value)
 
 
 class GeneralizedWeighting(Weighting):
@@ -204,10 +233,8 @@ class GeneralizedWeighting(Weighting):
 
     def __init__(self, gaussians: GaussianSet, startprob, transmat, duration_pmf, w1: float, w2: float,
                  form: str = DEFAULT_HSMM_FORM):
-        for label, w in (("w1", w1), ("w2", w2)):
-            if not (isinstance(w, (int, float, np.floating, np.integer)) and 0.0 <= float(w) <= 1.0):
-                raise ValueError(f"{label} must be a number in [0, 1], got {w!r}")
-        if form not in HSMM_FORMS:
+        w1, w2 = _unit_number("w1", w1), _unit_number("w2", w2)
+        if not isinstance(form, str) or form not in HSMM_FORMS:
             raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
         self.gaussians, self.w1, self.w2, self.form = gaussians, float(w1), float(w2), form
         self.log_startprob = _log(np.asarray(startprob, dtype=float))
@@ -237,7 +264,7 @@ class GeneralizedWeighting(Weighting):
         nu_hist = np.vstack([log_nu[None, :], nu_hist[:-1]])
         windows = np.zeros((dm, k))                   # sum of log N_i(x_s), s = n-d+2 .. n (before this step)
         np.cumsum(l_hist[:-1], axis=0, out=windows[1:])
-        l_now = self.gaussians.log_pdf_one(x) if w1 > 0 else np.zeros(k)
+        l_now = log_densities(self.gaussians, x) if w1 > 0 else np.zeros(k)
 
         def bracket(log_dur):
             terms = nu_hist + log_dur + (w1 * w2) * windows
@@ -300,7 +327,14 @@ class TimeSpaceWeighting(Weighting):
 
     def __init__(self, gaussians: GaussianSet, startprob, transmat, duration_pmf, time, horizon: float = 3.0):
         k = gaussians.n_states
-        lam = np.asarray(time, dtype=float)
+        if isinstance(time, (bool, str, bytes, np.bool_)):
+            raise TypeError(f"time must be a number in [0, 1] or {k} such numbers, got {type(time).__name__} {time!r}")
+        try:
+            lam = np.asarray(time, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"time must be a number in [0, 1] or {k} such numbers, got {time!r}") from None
+        if lam.dtype == bool:
+            raise TypeError("time must hold numbers, not booleans")
         if lam.ndim == 0:
             lam = np.full(k, float(lam))
         if lam.shape != (k,) or not np.all(np.isfinite(lam)) or np.any((lam < 0) | (lam > 1)):
@@ -323,7 +357,7 @@ class TimeSpaceWeighting(Weighting):
     def advance(self, state, x):
         if self._thsmm:                          # the corners compute what their filters compute
             return self.clock.advance(state, x)
-        log_b = self.gaussians.log_pdf_one(x)
+        log_b = log_densities(self.gaussians, x)
         clock = self.clock
         new, h = _clock_kernel.timespace_step(state.reshape(clock.n_states, clock.dmax), log_b, self.time,
                                               self._behind_of, self._free_of, clock.transmat, clock.pmf)
@@ -358,20 +392,27 @@ def _hmm_of(model, name):
     raise ValueError(f"the {name!r} weighting needs a GaussianHMM or GaussianHSMM, got {type(model).__name__}")
 
 
+_MAX_FILTER = 10_000_000          # K * dmax: the HSMM filter's size
+
+
 def _pmf(model, options):
     dmax = options.pop("dmax", None)
-    scale = float(options.pop("duration_scale", 1.0))
-    if dmax is not None and (not isinstance(dmax, (int, np.integer)) or dmax < 1):
-        raise ValueError(f"dmax must be an integer >= 1, got {dmax!r}")
-    if not np.isfinite(scale) or scale <= 0:
-        raise ValueError(f"duration_scale must be > 0, got {scale!r}")
-    if dmax is None:
+    scale = _validate.real("duration_scale", options.pop("duration_scale", 1.0), low=0.0, low_open=True, high=1e6)
+    if dmax is not None:
+        dmax = _validate.integer("dmax", dmax, low=1)
+    else:
         dmax = int(np.ceil(model.dmax_ * scale))
+    if model.n_states * dmax > _MAX_FILTER:
+        raise ValueError(f"dmax={dmax} gives a filter of K * dmax = {model.n_states * dmax} numbers, more than "
+                         f"{_MAX_FILTER}")
     return model.duration_pmf(dmax, scale)
 
 
 def _default_n_steps(model):
     if isinstance(model, GaussianHSMM):
+        if len(model.terminal_states) == 0:
+            raise ValueError("the 'time' weighting needs n_steps for an HSMM without a terminal state "
+                             "(its expected length is undefined)")
         return model.expected_length()
     length = getattr(model, "mean_length_", None)
     if length is None:
@@ -389,15 +430,23 @@ def make_weighting(name: str, model, **options) -> Weighting:
             generalized); ``w1``, ``w2`` (generalized); ``time`` (timespace: a number in [0, 1], or
             one per state; ``dmax``, ``duration_scale`` too).
     """
+    if not isinstance(name, str):
+        raise TypeError(f"the weighting mechanism must be named by a string, got {type(name).__name__} {name!r}")
     if name not in MECHANISMS:
         raise ValueError(f"unknown weighting mechanism {name!r}; valid names: {', '.join(MECHANISMS)}")
-    if not isinstance(model, (GaussianMixture, GaussianHMM, GaussianHSMM)) or not hasattr(model, "means_"):
-        raise ValueError("make_weighting needs a fitted GaussianMixture, GaussianHMM or GaussianHSMM")
+    if not isinstance(model, (GaussianMixture, GaussianHMM, GaussianHSMM)):
+        raise TypeError(f"make_weighting needs a GaussianMixture, GaussianHMM or GaussianHSMM, got {type(model).__name__}")
+    if not hasattr(model, "means_"):
+        raise _validate.NotFittedError(f"this {type(model).__name__} is not fitted: call fit() or from_params() first")
     options = dict(options)
     gaussians = model.gaussians
     if name == "time":
-        w = TimeWeighting(model.n_states, gaussians.n_dims, options.pop("n_steps", None) or _default_n_steps(model),
-                          options.pop("sigma", None))
+        n_steps = options.pop("n_steps", None)
+        n_steps = _default_n_steps(model) if n_steps is None else _validate.real("n_steps", n_steps, low=0.0,
+                                                                                  low_open=True)
+        sigma = options.pop("sigma", None)
+        sigma = None if sigma is None else _validate.real("sigma", sigma, low=0.0, low_open=True)
+        w = TimeWeighting(model.n_states, gaussians.n_dims, n_steps, sigma)
     elif name == "gmm":
         w = GMMWeighting(gaussians)
     elif name in ("hmm", "thmm"):

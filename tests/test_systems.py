@@ -15,7 +15,7 @@ from helpers import left_right_hsmm
 
 
 def _options(name):
-    return {"w1": 0.5, "w2": 0.8} if name == "generalized" else {}
+    return {"generalized": {"w1": 0.5, "w2": 0.8}, "timespace": {"time": 0.5}}.get(name, {})
 
 
 def test_bank_output_is_the_blended_field():
@@ -128,3 +128,29 @@ def test_closed_loop_diagram_equals_a_plain_numpy_loop(name):
         np.testing.assert_array_equal(H[n - 1], h)
         if not 10 <= n <= 20:
             x = x + 0.05 * (h @ (A @ x + b))
+
+
+def test_systems_name_the_port_that_receives_a_non_finite_value():
+    from pydrake.systems.analysis import Simulator
+    from hsmm_drake.systems.point_plant import KinematicPointPlant
+    bank = LinearSystemBank(-np.eye(2)[None], np.zeros((1, 2)))
+    context = bank.CreateDefaultContext()
+    bank.GetInputPort("position").FixValue(context, [np.nan, 0.0])
+    bank.GetInputPort("weights").FixValue(context, [1.0])
+    with pytest.raises(ValueError, match="'position' must be finite"):
+        bank.GetOutputPort("velocity_command").Eval(context)
+    bank.GetInputPort("position").FixValue(context, [0.0, 0.0])
+    bank.GetInputPort("weights").FixValue(context, [-1.0])
+    with pytest.raises(ValueError, match="non-negative"):
+        bank.GetOutputPort("velocity_command").Eval(context)
+    plant = KinematicPointPlant([0.0, 0.0], 0.1)
+    simulator = Simulator(plant)
+    plant.GetInputPort("velocity_command").FixValue(simulator.get_mutable_context(), [np.inf, 0.0])
+    with pytest.raises(ValueError, match="'velocity_command' is not finite"):
+        simulator.AdvanceTo(0.5)
+    for bad, match in (({"A": np.zeros((0, 2, 2)), "b": np.zeros((0, 2))}, "K, D >= 1"),
+                       ({"A": np.full((1, 2, 2), np.nan), "b": np.zeros((1, 2))}, "A contains NaN")):
+        with pytest.raises(ValueError, match=match):
+            LinearSystemBank(**bad)
+    with pytest.raises(TypeError, match="dt must be a real number"):
+        KinematicPointPlant([0.0], "0.1")

@@ -114,7 +114,7 @@ def test_paper_form_falls_back_to_occupancy_while_no_segment_can_end():
 @pytest.mark.parametrize("name", MECHANISMS)
 def test_weights_stay_a_distribution_far_away_and_during_a_long_hold(name):
     model = left_right_hsmm(K=4, seed=5)
-    opts = {"w1": 0.6, "w2": 0.7} if name == "generalized" else {}
+    opts = {"generalized": {"w1": 0.6, "w2": 0.7}, "timespace": {"time": 0.5}}.get(name, {})
     w = make_weighting(name, model, **opts)
     sd = np.sqrt(np.linalg.eigvalsh(model.covars_).max())
     far = model.means_.mean(axis=0) + 1e3 * sd * np.array([1.0, -1.0])
@@ -158,7 +158,7 @@ def test_generalized_rejects_weights_outside_unit_interval(w1, w2):
 
 @pytest.mark.parametrize("name", MECHANISMS)
 def test_step_rejects_positions_of_the_wrong_size_or_nan(name):
-    opts = {"w1": 1, "w2": 1} if name == "generalized" else {}
+    opts = {"generalized": {"w1": 1, "w2": 1}, "timespace": {"time": 0.5}}.get(name, {})
     w = make_weighting(name, left_right_hsmm(), **opts)
     with pytest.raises(ValueError, match="position must have shape \\(2,\\)"):
         w.step(np.zeros(3))

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-import numpy as np
+import math
+
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from .. import _validate
 from ..learning.stable_ds import LinearSystems
 
 
@@ -21,21 +23,17 @@ class LinearSystemBank(LeafSystem):
 
     def __init__(self, A, b, goal=None, capture_radius: float = 0.0):
         super().__init__()
-        A, b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
-        if A.ndim != 3 or A.shape[1] != A.shape[2]:
-            raise ValueError(f"A must have shape (K, D, D), got {A.shape}")
+        A = _validate.array("A", A, ndim=3)
+        b = _validate.array("b", b, ndim=2)
+        if A.shape[0] < 1 or A.shape[1] < 1 or A.shape[1] != A.shape[2]:
+            raise ValueError(f"A must have shape (K, D, D) with K, D >= 1, got {A.shape}")
         if b.shape != A.shape[:2]:
             raise ValueError(f"b must have shape {A.shape[:2]} to match A {A.shape}, got {b.shape}")
-        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
-            raise ValueError("A and b must be finite")
         self.A, self.b = A, b
         k, d = b.shape
+        capture_radius = _validate.real("capture_radius", capture_radius, low=0.0)
         if capture_radius:
-            goal = np.asarray(goal, dtype=float)
-            if goal.shape != (d,) or not np.all(np.isfinite(goal)):
-                raise ValueError(f"a capture radius needs a finite goal of shape ({d},), got {goal!r}")
-            if not (np.isfinite(capture_radius) and capture_radius > 0):
-                raise ValueError(f"capture_radius must be a finite number >= 0, got {capture_radius!r}")
+            goal = _validate.array("goal", goal, shape=(d,))
         self._field = LinearSystems(A=A, b=b, A_init=A, b_init=b, eps=0.0, solver="", goal=goal,
                                     capture_radius=float(capture_radius)).velocity_one
         self._position = self.DeclareVectorInputPort("position", d)
@@ -51,4 +49,8 @@ class LinearSystemBank(LeafSystem):
         return cls(systems.A, systems.b, systems.goal, systems.capture_radius)
 
     def _calc_velocity(self, context, output: BasicVector):
-        output.SetFromVector(self._field(self._position.Eval(context), self._weights.Eval(context)))
+        x, h = self._position.Eval(context), self._weights.Eval(context)
+        if not (math.isfinite(x.sum()) and math.isfinite(h.sum())) or h.min() < 0.0:
+            raise ValueError(f"LinearSystemBank: input 'position' must be finite and input 'weights' finite and "
+                             f"non-negative, got position {x} and weights {h}")
+        output.SetFromVector(self._field(x, h))

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from .. import _validate
+
 
 class KinematicPointPlant(LeafSystem):
     """Integrates the commanded velocity with a fixed step; can be frozen over step intervals.
@@ -17,14 +19,17 @@ class KinematicPointPlant(LeafSystem):
 
     def __init__(self, x0, dt: float, hold_intervals=()):
         super().__init__()
-        x0 = np.asarray(x0, dtype=float)
-        if x0.ndim != 1 or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be a finite vector, got {x0!r}")
-        if not np.isfinite(dt) or dt <= 0:
-            raise ValueError(f"dt must be > 0, got {dt!r}")
+        x0 = _validate.array("x0", x0, ndim=1)
+        if len(x0) < 1:
+            raise ValueError("x0 must have at least one coordinate")
+        dt = _validate.real("dt", dt, low=0.0, low_open=True)
         holds = []
         for interval in hold_intervals:
-            first, last = (int(v) for v in interval)
+            try:
+                first, last = interval
+            except (TypeError, ValueError):
+                raise ValueError(f"a hold interval must be a (first, last) pair of steps, got {interval!r}") from None
+            first, last = _validate.integer("hold first step", first), _validate.integer("hold last step", last)
             if first < 1 or last < first:
                 raise ValueError(f"a hold interval must be (first >= 1, last >= first) in steps, got {interval!r}")
             holds.append((first, last))
@@ -43,5 +48,8 @@ class KinematicPointPlant(LeafSystem):
         if self.is_held(step):
             return EventStatus.DidNothing()
         x = context.get_discrete_state(self._x).get_value()
-        discrete_state.set_value(self._x, x + self.dt * self._velocity.Eval(context))
+        v = self._velocity.Eval(context)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"KinematicPointPlant: input 'velocity_command' is not finite at step {step}: {v}")
+        discrete_state.set_value(self._x, x + self.dt * v)
         return EventStatus.Succeeded()

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from .. import _validate
 from ..weighting import Weighting
 
 
@@ -32,9 +33,8 @@ class HsmmWeighter(LeafSystem):
         super().__init__()
         if not isinstance(weighting, Weighting):
             raise ValueError(f"HsmmWeighter needs a hsmm_drake.weighting.Weighting, got {type(weighting).__name__}")
-        if not np.isfinite(period) or period <= 0:
-            raise ValueError(f"period must be > 0 seconds, got {period!r}")
-        self.weighting, self.period, self.sampled = weighting, float(period), bool(sampled)
+        period = _validate.real("period", period, low=0.0, low_open=True)
+        self.weighting, self.period, self.sampled = weighting, period, _validate.flag("sampled", sampled)
         self._initial = np.asarray(weighting.initial_state(), dtype=float)
         self._n_filter = len(self._initial)
         k = weighting.n_states
@@ -61,7 +61,10 @@ class HsmmWeighter(LeafSystem):
         return state if len(state) else np.zeros(1)
 
     def _advance(self, context, history):
-        return self.weighting.advance(history, self.weighting.check_position(self._position.Eval(context)))
+        x = self._position.Eval(context)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"HsmmWeighter: input 'position' is not finite at t = {context.get_time():g} s: {x}")
+        return self.weighting.advance(history, x)
 
     def _calc_step(self, context, value):
         history = context.get_discrete_state(self._history).get_value()[:self._n_filter]
