@@ -202,3 +202,18 @@ def test_compiled_kernels_equal_numpy_kernels(case, ends_at):
     a = 0.5 * np.eye(len(pi)) + 0.5 * np.full((len(pi),) * 2, 1 / len(pi))
     np.testing.assert_allclose(_kernels.hmm_advance(state, log_b, True, pi, a),
                                _kernels.hmm_advance_numpy(state, log_b, True, pi, a), atol=1e-14)
+
+
+@pytest.mark.parametrize("name", MECHANISMS)
+def test_positions_whose_quadratic_forms_overflow_still_give_weights(name):
+    """|x| = 1e160: every density underflows; the weights take their limit, the nearest state(s)."""
+    model = left_right_hsmm(K=4, seed=5)
+    opts = {"generalized": {"w1": 0.6, "w2": 0.7}, "timespace": {"time": 0.5}}.get(name, {})
+    w = make_weighting(name, model, **opts)
+    H = w.run(np.array([[1e160, -1e160], [1e160, 1e160], model.means_[0], [-1e200, 3e180]]))
+    assert np.all(np.isfinite(H)) and np.all(H >= 0)
+    np.testing.assert_allclose(H.sum(axis=1), 1.0, atol=1e-12)
+    if name == "gmm":
+        sd = np.sqrt(np.diagonal(model.covars_, axis1=1, axis2=2))
+        q = np.sum(((np.array([1e160, -1e160]) / 1e160 - model.means_ / 1e160) / sd) ** 2, axis=1)
+        assert H[0].argmax() == np.argmin(q)
