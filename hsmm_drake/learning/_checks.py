@@ -97,3 +97,14 @@ def check_transmat(transmat, size: int, zero_diagonal: bool) -> np.ndarray:
         raise ValueError("an HSMM transmat must have a zero diagonal (state durations are modelled explicitly)")
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(rows[:, None] > 0, a / np.where(rows > 0, rows, 1)[:, None], 0.0)
+
+
+def check_log_densities(log_b) -> np.ndarray:
+    """(N, K) log emission densities as a contiguous float array; every entry must be finite."""
+    log_b = np.ascontiguousarray(log_b, dtype=float)
+    bad = ~np.isfinite(log_b)
+    if bad.any():
+        t, i = np.argwhere(bad)[0]
+        raise ValueError(f"the log-density of sample {t} under state {i} is {log_b[t, i]}: the sample is too far "
+                         "from the model for float64 arithmetic (or the model is invalid)")
+    return log_b

@@ -9,13 +9,36 @@ from .._kernels import log_gauss
 LOG_2PI = np.log(2.0 * np.pi)
 
 
-def regularized_covariance(X: np.ndarray, weights: np.ndarray, mean: np.ndarray, reg: float) -> np.ndarray:
-    """Weighted covariance sum_n w_n (x_n - mean)(x_n - mean)^T / sum_n w_n + reg * I."""
+def regularized_covariance(X: np.ndarray, weights: np.ndarray, mean: np.ndarray, floor: float) -> np.ndarray:
+    """Weighted covariance sum_n w_n (x_n - mean)(x_n - mean)^T / sum_n w_n + floor * I."""
     diff = X - mean
     total = weights.sum()
     cov = (weights[:, None] * diff).T @ diff / total
     cov = 0.5 * (cov + cov.T)
-    return cov + reg * np.eye(X.shape[1])
+    return cov + floor * np.eye(X.shape[1])
+
+
+def data_scale(X: np.ndarray) -> float:
+    """The data's own variance scale: trace(Cov(X)) / D of the pooled samples (units^2).
+
+    Constant data has no spread; its mean square is used then (and 1 for data that is all zero),
+    so the scale is still proportional to the units of X.
+    """
+    X = np.asarray(X, dtype=float)
+    scale = float(np.trace(np.atleast_2d(np.cov(X, rowvar=False, bias=True)))) / X.shape[1] if len(X) > 1 else 0.0
+    if not scale > 1e-300:
+        scale = float(np.mean(X * X))
+    return scale if scale > 1e-300 else 1.0
+
+
+def covariance_floor(X: np.ndarray, reg: float, reg_scale: float | None) -> float:
+    """What every covariance gets on its diagonal: reg x data_scale(X), or reg x reg_scale when given.
+
+    With ``reg_scale=None`` the floor is relative: the same data in other units (x 1e-6 or x 1e6)
+    gets the floor in those units, so EM learns the same states. ``reg_scale=1.0`` makes ``reg``
+    an absolute value in the data's units^2.
+    """
+    return float(reg) * (data_scale(X) if reg_scale is None else float(reg_scale))
 
 
 def check_gaussians(means, covars) -> tuple[np.ndarray, np.ndarray]:

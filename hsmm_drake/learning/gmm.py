@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import logsumexp
 
-from ._checks import check_demonstrations, check_probability_vector
-from ._em import EMEstimator
+from ._checks import check_demonstrations, check_log_densities, check_probability_vector
+from ._em import TOL, EMEstimator, free_probabilities
 from .gaussian import GaussianSet, check_gaussians, regularized_covariance
 from .hmm import initialize_gaussians
 
@@ -16,8 +16,13 @@ class GaussianMixture(EMEstimator):
 
     Args:
         n_states: number of components K.
-        reg: added to the diagonal of every covariance (regularization).
-        n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by < tol.
+        reg: covariance floor, relative to the data's scale: every covariance gets
+            ``reg * trace(Cov(data)) / D`` on its diagonal (``covariance_floor_``), so the same
+            data in other units gives the same components.
+        reg_scale: None (the data's scale, above), or a number s: the floor is ``reg * s``
+            (``reg_scale=1.0``: reg is absolute, in the data's units^2).
+        n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by less
+            than tol per sample.
         params: which parameters EM updates: 'w' weights, 'm' means, 'c' covariances.
         init_params: which parameters ``fit`` initializes (time bins); the others must already be set.
     """
@@ -25,9 +30,9 @@ class GaussianMixture(EMEstimator):
     _letters = "wmc"
     _name = "GMM"
 
-    def __init__(self, n_states: int, reg: float = 1e-6, n_iter: int = 100, tol: float = 1e-4,
-                 params: str = "wmc", init_params: str = "wmc"):
-        self.n_states, self.reg, self.n_iter, self.tol = n_states, reg, n_iter, tol
+    def __init__(self, n_states: int, reg: float = 1e-6, reg_scale: float | None = None, n_iter: int = 100,
+                 tol: float = TOL, params: str = "wmc", init_params: str = "wmc"):
+        self.n_states, self.reg, self.reg_scale, self.n_iter, self.tol = n_states, reg, reg_scale, n_iter, tol
         self.params, self.init_params = params, init_params
 
     @classmethod
@@ -42,6 +47,7 @@ class GaussianMixture(EMEstimator):
     def fit(self, demos) -> "GaussianMixture":
         k, n_iter, tol = self._check_settings()
         demos = check_demonstrations(demos, n_states=k)
+        self._set_covariance_floor(demos)
         self._initialize(demos, k)
         self._run_em(demos, n_iter, tol)
         return self
@@ -58,8 +64,12 @@ class GaussianMixture(EMEstimator):
         return float(sum(self._e_step(x)[1] for x in demos))
 
     def predict_proba(self, X) -> np.ndarray:
+        """Component posteriors (N, K) of the samples (exact for any finite input: log space)."""
         X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
         return self._e_step(X)[0]
+
+    def _free_parameters(self) -> dict:
+        return {"w": free_probabilities(self.weights_), **self._gaussian_parameters()}
 
     @property
     def gaussians(self) -> GaussianSet:
@@ -74,7 +84,7 @@ class GaussianMixture(EMEstimator):
 
     def _e_step(self, X):
         with np.errstate(divide="ignore"):
-            log_joint = self.gaussians.log_pdf(X) + np.log(self.weights_)
+            log_joint = check_log_densities(self.gaussians.log_pdf(X)) + np.log(self.weights_)
         log_px = logsumexp(log_joint, axis=1)
         return np.exp(log_joint - log_px[:, None]), float(log_px.sum())
 
@@ -86,4 +96,4 @@ class GaussianMixture(EMEstimator):
             if "m" in self.params:
                 self.means_[k] = resp[:, k] @ X / nk[k]
             if "c" in self.params:
-                self.covars_[k] = regularized_covariance(X, resp[:, k], self.means_[k], self.reg)
+                self.covars_[k] = regularized_covariance(X, resp[:, k], self.means_[k], self.covariance_floor_)

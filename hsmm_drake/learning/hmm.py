@@ -1,15 +1,14 @@
-"""Gaussian hidden Markov model learned by Baum-Welch over several sequences (scaled recursions)."""
+"""Gaussian hidden Markov model learned by Baum-Welch over several sequences (log-space recursions)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._checks import check_demonstrations, check_probability_vector, check_transmat
-from ._em import EMEstimator
+from .. import _kernels
+from ._checks import check_demonstrations, check_log_densities, check_probability_vector, check_transmat
+from ._em import TOL, EMEstimator, free_probabilities
 from .gaussian import GaussianSet, check_gaussians, regularized_covariance
 from .init import left_to_right_transmat, mean_bin_length, time_bin_gaussians
-
-_MAX_EXP = 700.0
 
 
 def _safe_log(x):
@@ -17,35 +16,68 @@ def _safe_log(x):
         return np.log(x)
 
 
+def _logsumexp(x, axis):
+    """log sum exp along ``axis``; -inf (not NaN) where every term is -inf."""
+    m = np.max(x, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.squeeze(m, axis=axis) + np.log(np.sum(np.exp(x - m), axis=axis))
+
+
 def forward_backward(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndarray):
-    """Scaled forward-backward of one sequence.
+    """Forward-backward of one sequence, exact for any finite log-densities (compiled when possible).
 
     Args:
         log_b: (N, K) log emission densities.
 
     Returns:
         gamma (N, K) state posteriors, xi_sum (K, K) expected transition counts, log-likelihood.
+
+    Raises:
+        FloatingPointError: the sequence is impossible under the model.
     """
+    log_b = check_log_densities(log_b)
+    if _kernels.hmm_em_pass is None:
+        return forward_backward_numpy(log_b, startprob, transmat)
+    gamma, xi, ll, status = _kernels.hmm_em_pass(log_b, np.ascontiguousarray(startprob, dtype=float),
+                                                 np.ascontiguousarray(transmat, dtype=float))
+    if status:
+        raise FloatingPointError("the sequence is impossible under the model")
+    return gamma, xi, float(ll)
+
+
+def forward_backward_numpy(log_b: np.ndarray, startprob: np.ndarray, transmat: np.ndarray):
+    """The same in numpy: log-space recursions renormalized to a zero maximum at every step."""
     n, k = log_b.shape
-    alpha = np.empty((n, k))
-    log_c = np.empty(n)
-    prior = startprob
+    log_a = _safe_log(np.asarray(transmat, dtype=float))
+    la = np.empty((n, k))
+    log_l = 0.0
+    prior = _safe_log(np.asarray(startprob, dtype=float))
     for t in range(n):
-        u = _safe_log(prior) + log_b[t]
+        if t:
+            prior = _logsumexp(la[t - 1][:, None] + log_a, axis=0)
+        u = prior + log_b[t]
         m = u.max()
-        a = np.exp(u - m)
-        s = a.sum()
-        alpha[t] = a / s
-        log_c[t] = m + np.log(s)
-        prior = alpha[t] @ transmat
-    g = np.exp(np.minimum(log_b - log_c[:, None], _MAX_EXP))       # N(x_t)/c_t
-    beta = np.ones((n, k))
+        if not np.isfinite(m):
+            raise FloatingPointError("the sequence is impossible under the model")
+        la[t] = u - m
+        log_l += m
+    log_l += float(_logsumexp(la[-1], axis=0))
+    lb = np.zeros((n, k))
+    xi = np.zeros((k, k))
+    nxt = None
     for t in range(n - 2, -1, -1):
-        beta[t] = transmat @ (g[t + 1] * beta[t + 1])
-    gamma = alpha * beta
+        nxt = log_b[t + 1] + lb[t + 1]
+        lb[t] = _logsumexp(log_a + nxt[None, :], axis=1)
+        lb[t] -= lb[t].max()
+    post = la + lb
+    gamma = np.exp(post - post.max(axis=1, keepdims=True))
     gamma /= gamma.sum(axis=1, keepdims=True)
-    xi_sum = transmat * (alpha[:-1].T @ (g[1:] * beta[1:]))
-    return gamma, xi_sum, float(log_c.sum())
+    if n > 1:
+        terms = la[:-1, :, None] + log_a[None] + (log_b[1:] + lb[1:])[:, None, :]      # (N-1, K, K)
+        flat = terms.reshape(n - 1, -1)
+        xi = np.exp(flat - _logsumexp(flat, axis=1)[:, None]).reshape(n - 1, k, k).sum(axis=0)
+    return gamma, xi, float(log_l)
 
 
 class GaussianHMM(EMEstimator):
@@ -55,8 +87,13 @@ class GaussianHMM(EMEstimator):
         n_states: number of states K.
         left_to_right: start in state 0 and only stay or move one state on (the paper's robot models);
             otherwise every transition is allowed.
-        reg: added to the diagonal of every covariance.
-        n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by < tol.
+        reg: covariance floor relative to the data's scale: every covariance gets
+            ``reg * trace(Cov(data)) / D`` on its diagonal (``covariance_floor_``), so the same data
+            in other units gives the same states.
+        reg_scale: None (the data's scale, above) or a number s: the floor is ``reg * s``
+            (``reg_scale=1.0``: reg is absolute, in the data's units^2).
+        n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by less
+            than tol per sample.
         params: parameters EM updates: 's' startprob, 't' transmat, 'm' means, 'c' covars.
         init_params: parameters ``fit`` initializes by time bins; the others must already be set
             (for example with ``from_params``), which is how a model can reuse another's Gaussians.
@@ -65,9 +102,9 @@ class GaussianHMM(EMEstimator):
     _letters = "stmc"
     _name = "HMM"
 
-    def __init__(self, n_states: int, left_to_right: bool = True, reg: float = 1e-6, n_iter: int = 100,
-                 tol: float = 1e-4, params: str = "stmc", init_params: str = "stmc"):
-        self.n_states, self.left_to_right, self.reg = n_states, left_to_right, reg
+    def __init__(self, n_states: int, left_to_right: bool = True, reg: float = 1e-6, reg_scale: float | None = None,
+                 n_iter: int = 100, tol: float = TOL, params: str = "stmc", init_params: str = "stmc"):
+        self.n_states, self.left_to_right, self.reg, self.reg_scale = n_states, left_to_right, reg, reg_scale
         self.n_iter, self.tol, self.params, self.init_params = n_iter, tol, params, init_params
 
     @classmethod
@@ -90,6 +127,7 @@ class GaussianHMM(EMEstimator):
     def fit(self, demos) -> "GaussianHMM":
         k, n_iter, tol = self._check_settings()
         demos = check_demonstrations(demos, n_states=k)
+        self._set_covariance_floor(demos)
         self._initialize(demos, k)
         self._run_em(demos, n_iter, tol)
         return self
@@ -103,12 +141,22 @@ class GaussianHMM(EMEstimator):
         """Total log-likelihood of the demonstrations."""
         demos = check_demonstrations(demos, n_dims=self.means_.shape[1])
         g = self.gaussians
-        return float(sum(forward_backward(g.log_pdf(x), self.startprob_, self.transmat_)[2] for x in demos))
+        return float(sum(self._forward_backward(g.log_pdf(x))[2] for x in demos))
 
     def predict_proba(self, X) -> np.ndarray:
-        """Smoothed state posteriors (N, K) of one sequence."""
+        """Smoothed state posteriors (N, K) of one sequence (exact for any finite input)."""
         X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
-        return forward_backward(self.gaussians.log_pdf(X), self.startprob_, self.transmat_)[0]
+        return self._forward_backward(self.gaussians.log_pdf(X))[0]
+
+    def _forward_backward(self, log_b):
+        try:
+            return forward_backward(log_b, self.startprob_, self.transmat_)
+        except FloatingPointError as err:
+            raise ValueError(f"a sequence is impossible under the HMM ({err})") from None
+
+    def _free_parameters(self) -> dict:
+        return {"s": free_probabilities(self.startprob_), "t": free_probabilities(self.transmat_),
+                **self._gaussian_parameters()}
 
     def sample(self, n_samples: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
         """Draw one sequence: observations (n_samples, D) and states (n_samples,)."""
@@ -141,7 +189,7 @@ class GaussianHMM(EMEstimator):
         stats = {"start": np.zeros(k), "trans": np.zeros((k, k)), "gamma": [], "X": demos}
         total = 0.0
         for x in demos:
-            gamma, xi_sum, ll = forward_backward(g.log_pdf(x), self.startprob_, self.transmat_)
+            gamma, xi_sum, ll = self._forward_backward(g.log_pdf(x))
             stats["start"] += gamma[0]
             stats["trans"] += xi_sum
             stats["gamma"].append(gamma)
@@ -164,7 +212,7 @@ def normalized_rows(counts: np.ndarray, previous: np.ndarray) -> np.ndarray:
 
 def initialize_gaussians(model, demos, k) -> None:
     """Time-bin means and covariances, for the letters 'm' and 'c' of init_params."""
-    means, covars = time_bin_gaussians(demos, k, model.reg)
+    means, covars = time_bin_gaussians(demos, k, model.covariance_floor_)
     if "m" in model.init_params:
         model.means_ = means
     if "c" in model.init_params:
@@ -185,4 +233,4 @@ def update_gaussians(model, X: np.ndarray, gamma: np.ndarray) -> None:
         if "m" in model.params:
             model.means_[k] = gamma[:, k] @ X / nk[k]
         if "c" in model.params:
-            model.covars_[k] = regularized_covariance(X, gamma[:, k], model.means_[k], model.reg)
+            model.covars_[k] = regularized_covariance(X, gamma[:, k], model.means_[k], model.covariance_floor_)

@@ -1,7 +1,12 @@
 """Explicit-duration hidden semi-Markov model with Gaussian outputs and Gaussian state durations.
 
-EM runs forward-backward over (state, remaining duration), as in Yu (2010): the expanded chain is
-exact for durations d = 1..dmax, and every step is rescaled so long sequences cannot underflow.
+The E-step (Yu 2010, Guedon 2003) works on segments: the forward pass keeps the probabilities that a
+segment of each state starts and ends at each sample, the backward pass the same given the future,
+and the cumulative log-likelihood of each state gives every segment's emission product. Duration
+counts, transitions and state posteriors all follow from these O(N K) numbers, so no
+(N, K, dmax) lattice is stored. Both passes work in log space with exact rescaled sums
+(``_kernels.hsmm_em_pass``; ``forward_backward_numpy`` is the log-space lattice twin), so the
+posteriors are exact to rounding for any finite input, however far from the model.
 """
 
 from __future__ import annotations
@@ -11,16 +16,16 @@ import warnings
 
 import numpy as np
 from scipy.optimize import minimize
-from scipy.special import logsumexp
 
 from .. import _kernels
-from ._checks import check_demonstrations, check_positive, check_probability_vector, check_transmat
-from ._em import EMEstimator
+from ._checks import (check_demonstrations, check_log_densities, check_positive, check_probability_vector,
+                      check_transmat)
+from ._em import TOL, EMEstimator, free_probabilities
 from .gaussian import GaussianSet, check_gaussians
-from .hmm import GaussianHMM, initialize_gaussians_and_start, normalized_rows, update_gaussians
+from .hmm import (GaussianHMM, _logsumexp, _safe_log, initialize_gaussians_and_start, normalized_rows,
+                  update_gaussians)
 from .init import left_to_right_transmat, mean_bin_length
 
-_MAX_EXP = 700.0
 PMF_FLOOR = 1e-30   # duration probabilities below PMF_FLOOR * max are set to zero (no subnormals)
 
 
@@ -40,89 +45,154 @@ def gaussian_duration_pmf(means, variances, dmax: int, scale: float = 1.0) -> np
     return p / p.sum(axis=1, keepdims=True)
 
 
-def forward_backward(log_b, startprob, transmat, pmf, right_censored: bool):
-    """Forward-backward of one sequence (compiled when numba is available); see forward_backward_numpy."""
-    if _kernels.hsmm_forward_loops is None:
-        return forward_backward_numpy(log_b, startprob, transmat, pmf, right_censored)
-    log_b, pmf = np.ascontiguousarray(log_b), np.ascontiguousarray(pmf)
-    transmat = np.ascontiguousarray(transmat)
-    filt, scaled_b, start, log_c, bad = _kernels.hsmm_forward_loops(log_b, startprob, transmat, pmf, right_censored)
-    if bad >= 0:
-        raise FloatingPointError(f"the sequence is impossible under the model at sample {bad}")
-    gamma, seg_start, durations, end = _kernels.hsmm_backward_loops(filt, scaled_b, start, transmat, pmf,
-                                                                    right_censored)
-    return _expected_counts(filt, gamma, seg_start, durations, startprob, transmat, pmf, end, log_c)
+class DurationTables:
+    """A duration pmf prepared for the compiled E-step: its support and survivor function.
+
+    ``lo[j]..hi[j]`` are the first and last durations (1-based) with p_j(d) > 0. ``fast`` says
+    whether the compiled kernel's preconditions hold: each row positive on lo..hi with its smallest
+    positive value at least 1e-200 times its largest (true of every ``gaussian_duration_pmf``);
+    otherwise the log-space lattice is used.
+    """
+
+    def __init__(self, pmf):
+        pmf = np.ascontiguousarray(pmf, dtype=float)
+        if pmf.ndim != 2 or not np.all(np.isfinite(pmf)) or np.any(pmf < 0):
+            raise ValueError("the duration pmf must be a finite, non-negative (K, dmax) array")
+        positive = pmf > 0
+        if not np.all(positive.any(axis=1)):
+            raise ValueError("every row of the duration pmf needs a positive entry")
+        self.pmf = pmf
+        self.lo = (positive.argmax(axis=1) + 1).astype(np.int64)
+        self.hi = (pmf.shape[1] - positive[:, ::-1].argmax(axis=1)).astype(np.int64)
+        smallest = np.where(positive, pmf, np.inf).min(axis=1)
+        self.fast = bool(np.array_equal(positive.sum(axis=1), self.hi - self.lo + 1)
+                         and np.all(smallest >= 1e-200 * pmf.max(axis=1)))
+        self.survivor = np.ascontiguousarray(np.cumsum(pmf[:, ::-1], axis=1)[:, ::-1])
 
 
-def _expected_counts(filt, gamma, seg_start, durations, startprob, transmat, pmf, end, log_c):
-    """The E-step's statistics from the (unnormalized by ``end``) forward-backward quantities."""
-    if end <= 0.0:
-        raise FloatingPointError("no segment can end at the last sample")
-    return {
-        "gamma": gamma / end,
-        "start": startprob * seg_start[0] / end,
-        "trans": transmat * (filt[:-1, :, 0].T @ seg_start[1:]) / end,
-        "durations": durations * pmf / end,
-        "log_likelihood": float(log_c + math.log(end)),
-    }
+def forward_backward(log_b, startprob, transmat, pmf, right_censored: bool, tables: DurationTables | None = None):
+    """E-step statistics of one sequence (compiled when numba is available).
+
+    Args:
+        log_b: (N, K) finite log emission densities.
+        pmf: (K, dmax) duration probabilities p_i(d), d = 1..dmax.
+        right_censored: if False the last segment ends exactly at the last sample.
+        tables: ``DurationTables(pmf)``, when the caller has it already.
+
+    Returns:
+        dict with gamma (N, K) smoothed state posteriors, start (K,) and trans (K, K) expected
+        segment starts and transitions, durations (K, dmax) expected segment-duration counts, the
+        log-likelihood and the log-likelihood as the backward pass recomputes it (a check). Memory
+        is O(N K + K dmax); the posteriors are exact to rounding for any finite log_b; time is
+        O(N K (K + support of the durations)).
+
+    Raises:
+        FloatingPointError: the sequence is impossible under the model.
+    """
+    log_b = check_log_densities(log_b)
+    tables = tables if tables is not None else DurationTables(pmf)
+    if _kernels.hsmm_em_pass is not None and tables.fast:
+        gamma, start, trans, dur, ll, ll_back, status = _kernels.hsmm_em_pass(
+            log_b, np.ascontiguousarray(startprob, dtype=float), np.ascontiguousarray(transmat, dtype=float),
+            tables.pmf, tables.survivor, tables.lo, tables.hi, bool(right_censored))
+        if status == 1:
+            raise FloatingPointError(_IMPOSSIBLE[bool(right_censored)])
+        if status == 0:
+            return {"gamma": gamma, "start": start, "trans": trans, "durations": dur,
+                    "log_likelihood": float(ll), "log_likelihood_backward": float(ll_back)}
+    return forward_backward_numpy(log_b, startprob, transmat, tables.pmf, right_censored)
+
+
+_IMPOSSIBLE = {False: "no segment can end at the last sample",
+               True: "no segmentation with durations up to dmax explains every sample"}
+
+
+def _dd_add(hi, lo, x):
+    """(hi + lo) + x as a double-double pair (Knuth's two-sum): running sums of large log-values stay
+    exact, so that their differences (the posteriors) are exact too."""
+    s = hi + x
+    bb = s - hi
+    e = (hi - (s - bb)) + (x - bb) + lo
+    h = s + e
+    return h, e - (h - s)
 
 
 def forward_backward_numpy(log_b, startprob, transmat, pmf, right_censored: bool):
-    """Forward-backward of one sequence on the (state, remaining duration) chain.
+    """The same statistics on the (state, remaining duration) lattice in log space, one step at a time.
 
-    Args:
-        log_b: (N, K) log emission densities.
-        pmf: (K, dmax) duration probabilities p_i(d), d = 1..dmax.
-        right_censored: if False the last segment ends exactly at the last sample.
-
-    Returns:
-        dict with gamma (N, K), start (K,), trans (K, K), durations (K, dmax) expected counts and
-        the log-likelihood.
+    The lattice is kept for one step only (O(K dmax)); segment starts and ends are stored (O(N K))
+    and give the state posteriors, as in the compiled kernel. Each sample's largest log-density is
+    taken out and every lattice is renormalized to a zero maximum at every step; the offsets are
+    accumulated as double-double sums, so nothing can overflow, underflow or lose its precision.
     """
+    log_b = np.asarray(log_b, dtype=float)
     n, k = log_b.shape
     dmax = pmf.shape[1]
-    filt = np.empty((n, k, dmax))
-    scaled_b = np.empty((n, k))        # N_i(x_t) / c_t
-    start = np.empty((n, k))           # probability that a segment of i starts at t
-    log_c = np.empty(n)
-    start[0] = startprob
-    pred = startprob[:, None] * pmf
-    with np.errstate(divide="ignore"):
-        for t in range(n):
-            u = np.log(pred.sum(axis=1)) + log_b[t]
-            m = u.max()
-            if not np.isfinite(m):
-                raise FloatingPointError(f"the sequence is impossible under the model at sample {t}")
-            e = np.exp(np.minimum(log_b[t] - m, _MAX_EXP))
-            f = e[:, None] * pred
-            z = f.sum()
-            f /= z
-            filt[t] = f
-            scaled_b[t] = e / z
-            log_c[t] = m + np.log(z)
-            s = f[:, 0] @ transmat
-            if t + 1 < n:
-                start[t + 1] = s
-                pred = s[:, None] * pmf
-                pred[:, :-1] += f[:, 1:]
-
-    bwd = np.ones((k, dmax)) if right_censored else np.eye(1, dmax).repeat(k, axis=0)
-    end = float((filt[-1] * bwd).sum())
-    if end <= 0.0:
-        raise FloatingPointError("no segment can end at the last sample")
+    log_pi, log_a, log_p = _safe_log(np.asarray(startprob, float)), _safe_log(np.asarray(transmat, float)), _safe_log(pmf)
+    top = log_b.max(axis=1)
+    lb = log_b - top[:, None]
+    log_s = np.empty((n, k))           # segment starts at t, offset by scale[t - 1]
+    log_e = np.empty((n, k))           # segment ends at t, offset by scale[t]
+    scale = [(0.0, 0.0)] * (n + 1)     # scale[t + 1]: the offset of the forward quantities at t
+    pred = log_pi[:, None] + log_p     # in i at t with d steps left (before x_t)
+    log_s[0] = log_pi
+    for t in range(n):
+        m = (lb[t] + pred.max(axis=1)).max()
+        if not np.isfinite(m):
+            raise FloatingPointError(f"the sequence is impossible under the model at sample {t}")
+        filt = pred + (lb[t] - m)[:, None]      # lb - m is exact where it matters: no large sum is rounded
+        scale[t + 1] = _dd_add(*_dd_add(*scale[t], top[t]), m)
+        log_e[t] = filt[:, 0]
+        if t + 1 < n:
+            s = _logsumexp(filt[:, 0][:, None] + log_a, axis=0)
+            log_s[t + 1] = s
+            pred = np.empty((k, dmax))
+            pred[:, :-1] = np.logaddexp(s[:, None] + log_p[:, :-1], filt[:, 1:])
+            pred[:, -1] = s + log_p[:, -1]
+    ends = _logsumexp(filt, axis=1) if right_censored else filt[:, 0]
+    log_l = _logsumexp(ends, axis=0)
+    if not np.isfinite(log_l):
+        raise FloatingPointError(_IMPOSSIBLE[bool(right_censored)])
     gamma = np.empty((n, k))
-    seg_start = np.empty((n, k))       # sum_d p_j(d) g_t(j, d): weight of starting j at t
-    durations = np.zeros((k, dmax))
+    gamma[-1] = np.exp(ends - log_l)
+    log_l = _dd_add(*scale[n], log_l)
+
+    def offset(a, b):                  # scale a + scale b - log-likelihood, as one double
+        return (a[0] + b[0] - log_l[0]) + (a[1] + b[1] - log_l[1])
+
+    trans = np.zeros((k, k))
+    dur = np.zeros((k, dmax))
+    bwd = np.zeros((k, dmax))          # x_{t+1..} given i at t with d steps left
+    if not right_censored:
+        bwd[:, 1:] = -np.inf
+    bscale = (0.0, 0.0)
     for t in range(n - 1, -1, -1):
-        gamma[t] = (filt[t] * bwd).sum(axis=1)
-        g = scaled_b[t][:, None] * bwd
-        durations += start[t][:, None] * g
-        seg_start[t] = (pmf * g).sum(axis=1)
-        if t > 0:
+        if t < n - 1:
+            terms = log_a + phis_next[None, :]                  # end i at t, start j at t+1
+            log_phi = _logsumexp(terms, axis=1)
+            base = offset(scale[t + 1], gscale_next)
+            p_end = np.exp(log_e[t] + log_phi + base)
+            trans += np.exp(log_e[t][:, None] + terms + base)
+            gamma[t] = np.maximum(gamma[t + 1] + p_end - p_start_next, 0.0)
             bwd = np.empty((k, dmax))
+            bwd[:, 0] = log_phi
             bwd[:, 1:] = g[:, :-1]
-            bwd[:, 0] = transmat @ seg_start[t]
-    return _expected_counts(filt, gamma, seg_start, durations, startprob, transmat, pmf, end, log_c.sum())
+            m = bwd.max()
+            m = m if np.isfinite(m) else 0.0
+            bwd -= m
+            bscale = _dd_add(*gscale_next, m)
+        m = (lb[t] + bwd.max(axis=1)).max()
+        m = m if np.isfinite(m) else 0.0
+        g = bwd + (lb[t] - m)[:, None]                          # start at t with duration d
+        gscale = _dd_add(*_dd_add(*bscale, top[t]), m)
+        phis = _logsumexp(log_p + g, axis=1)
+        base = offset(scale[t], gscale)
+        p_start = np.exp(log_s[t] + phis + base)
+        dur += np.exp(log_s[t][:, None] + log_p + g + base)
+        p_start_next, phis_next, gscale_next = p_start, phis, gscale
+    back = _dd_add(*gscale, float(_logsumexp(log_pi + phis, axis=0)))
+    return {"gamma": gamma, "start": p_start, "trans": trans, "durations": dur,
+            "log_likelihood": log_l[0] + log_l[1], "log_likelihood_backward": back[0] + back[1]}
 
 
 class GaussianHSMM(EMEstimator):
@@ -137,15 +207,23 @@ class GaussianHSMM(EMEstimator):
         dmax: longest duration, in steps. None: the paper's footnote 3 rule,
             ``ceil(3 * longest demonstration / K)``. A warning is given when a learned duration
             presses against it (mean + 3 sd > dmax).
+            The E-step's cost follows the learned durations, not dmax: each state's sums run over
+            the durations where its pmf is positive (within about 12 sd of its mean), and memory
+            is O(N K + K dmax) whatever dmax is.
         left_to_right: start in state 0 and move one state on (the last state is terminal);
             otherwise every transition is allowed from the start.
-        reg: added to the diagonal of every covariance.
+        reg: covariance floor relative to the data's scale: every covariance gets
+            ``reg * trace(Cov(data)) / D`` on its diagonal (``covariance_floor_``, in the data's
+            units^2), so the same data in other units gives the same states.
+        reg_scale: None (the data's scale, above) or a number s: the floor is ``reg * s``
+            (``reg_scale=1.0``: reg is absolute, in the data's units^2).
         min_duration_var: lower bound on every duration variance (steps^2), so a duration never
             collapses. The duration M-step maximizes the expected log-likelihood of the truncated,
             discretized Gaussian (moment matching is tried first), so EM never decreases it.
         right_censored: if True the last segment of a demonstration may continue past its end;
             by default a demonstration ends with the end of a segment.
-        n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by < tol.
+        n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by less
+            than tol per sample.
         params / init_params: as for GaussianHMM, plus 'd' for the durations.
     """
 
@@ -153,10 +231,11 @@ class GaussianHSMM(EMEstimator):
     _name = "HSMM"
 
     def __init__(self, n_states: int, dmax: int | None = None, left_to_right: bool = True, reg: float = 1e-6,
-                 min_duration_var: float = 0.5, right_censored: bool = False, n_iter: int = 100, tol: float = 1e-4,
-                 params: str = "stmcd", init_params: str = "stmcd"):
+                 reg_scale: float | None = None, min_duration_var: float = 0.5, right_censored: bool = False,
+                 n_iter: int = 100, tol: float = TOL, params: str = "stmcd", init_params: str = "stmcd"):
         self.n_states, self.dmax, self.left_to_right = n_states, dmax, left_to_right
-        self.reg, self.min_duration_var, self.right_censored = reg, min_duration_var, right_censored
+        self.reg, self.reg_scale = reg, reg_scale
+        self.min_duration_var, self.right_censored = min_duration_var, right_censored
         self.n_iter, self.tol, self.params, self.init_params = n_iter, tol, params, init_params
 
     @classmethod
@@ -203,7 +282,8 @@ class GaussianHSMM(EMEstimator):
         a = leave[:, None] * self.transmat_
         terminal = self.transmat_.sum(axis=1) == 0
         np.fill_diagonal(a, np.where(terminal, 1.0, 1.0 - leave))
-        return GaussianHMM.from_params(self.startprob_, a, self.means_, self.covars_, reg=self.reg)
+        return GaussianHMM.from_params(self.startprob_, a, self.means_, self.covars_, reg=self.reg,
+                                       reg_scale=self.reg_scale)
 
     # -- public API ---------------------------------------------------------------------------
     def fit(self, demos) -> "GaussianHSMM":
@@ -212,6 +292,7 @@ class GaussianHSMM(EMEstimator):
         self._check_dmax()
         demos = check_demonstrations(demos, n_states=k)
         self.dmax_ = int(self.dmax) if self.dmax is not None else default_dmax([len(x) for x in demos], k)
+        self._set_covariance_floor(demos)
         self._initialize(demos, k)
         self._run_em(demos, n_iter, tol)
         self._warn_if_durations_press_dmax()
@@ -228,9 +309,13 @@ class GaussianHSMM(EMEstimator):
         return self._e_step(demos)[1]
 
     def predict_proba(self, X) -> np.ndarray:
-        """Smoothed state posteriors (N, K) of one sequence."""
+        """Smoothed state posteriors (N, K) of one sequence (exact for any finite input)."""
         X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
-        return self._sequence_stats(X, self.gaussians, self.duration_pmf())["gamma"]
+        return self._sequence_stats(self.gaussians.log_pdf(X), DurationTables(self.duration_pmf()))["gamma"]
+
+    def _free_parameters(self) -> dict:
+        return {"s": free_probabilities(self.startprob_), "t": free_probabilities(self.transmat_),
+                "d": 2 * self.n_states, **self._gaussian_parameters()}
 
     def sample(self, n_samples: int | None = None, random_state=None) -> tuple[np.ndarray, np.ndarray]:
         """Draw one sequence: observations (N, D) and states (N,).
@@ -278,24 +363,25 @@ class GaussianHSMM(EMEstimator):
             self.duration_vars_ = np.full(k, max((0.5 * bin_len) ** 2, self.min_duration_var))
         self._require(("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_"))
 
-    def _sequence_stats(self, x, gaussians, pmf):
-        try:
-            return forward_backward(gaussians.log_pdf(x), self.startprob_, self.transmat_, pmf, self.right_censored)
-        except FloatingPointError as err:
-            if self.right_censored or "end at the last" not in str(err):
-                raise ValueError(f"a demonstration is impossible under the HSMM ({err}); increase dmax") from None
+    def _sequence_stats(self, log_b, tables):
+        censored = self.right_censored
+        for attempt in (censored, True):
+            try:
+                return forward_backward(log_b, self.startprob_, self.transmat_, tables.pmf, attempt, tables)
+            except FloatingPointError as err:
+                if attempt:
+                    raise ValueError(f"a demonstration is impossible under the HSMM ({err}); increase dmax") from None
             warnings.warn("a demonstration cannot end with a segment under the current model; "
                           "treating it as right-censored", RuntimeWarning)
-            return forward_backward(gaussians.log_pdf(x), self.startprob_, self.transmat_, pmf, True)
 
     def _e_step(self, demos):
-        gaussians, pmf = self.gaussians, self.duration_pmf()
+        gaussians, tables = self.gaussians, DurationTables(self.duration_pmf())
         k = self.n_states
         stats = {"start": np.zeros(k), "trans": np.zeros((k, k)), "durations": np.zeros((k, self.dmax_)),
                  "gamma": []}
         total = 0.0
         for x in demos:
-            s = self._sequence_stats(x, gaussians, pmf)
+            s = self._sequence_stats(gaussians.log_pdf(x), tables)
             for key in ("start", "trans", "durations"):
                 stats[key] += s[key]
             stats["gamma"].append(s["gamma"])
@@ -326,7 +412,8 @@ def _duration_objective(counts, mean, var):
     """sum_d counts(d) log p(d) for the truncated, discretized Gaussian p (exact, no floor)."""
     d = np.arange(1, len(counts) + 1)
     logp = -0.5 * (d - mean) ** 2 / var
-    return float(counts @ (logp - logsumexp(logp)))
+    top = logp.max()
+    return float(counts @ (logp - top - np.log(np.exp(logp - top).sum())))
 
 
 def fit_duration(counts, old_mean, old_var, min_var):

@@ -12,8 +12,8 @@ def time_bin_labels(n_samples: int, n_states: int) -> np.ndarray:
     return np.minimum((np.arange(n_samples) * n_states) // n_samples, n_states - 1)
 
 
-def time_bin_gaussians(demos: list[np.ndarray], n_states: int, reg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Means (K, D) and covariances (K, D, D) of the pooled time bins of all demonstrations."""
+def time_bin_gaussians(demos: list[np.ndarray], n_states: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
+    """Means (K, D) and covariances (K, D, D) (plus floor on the diagonal) of the pooled time bins."""
     X = np.vstack(demos)
     labels = np.concatenate([time_bin_labels(len(x), n_states) for x in demos])
     d = X.shape[1]
@@ -22,7 +22,7 @@ def time_bin_gaussians(demos: list[np.ndarray], n_states: int, reg: float) -> tu
     for k in range(n_states):
         Xk = X[labels == k]
         means[k] = Xk.mean(axis=0)
-        covars[k] = regularized_covariance(Xk, np.ones(len(Xk)), means[k], reg)
+        covars[k] = regularized_covariance(Xk, np.ones(len(Xk)), means[k], floor)
     return means, covars
 
 

@@ -70,7 +70,7 @@ def learn_skill(raw_demos, control_period: float, n_states: int, downsample: int
     """
     demos = [np.asarray(x, dtype=float)[::downsample] for x in raw_demos]
     dt = control_period * downsample
-    hsmm = GaussianHSMM(n_states, reg=reg, n_iter=n_iter).fit(demos)
+    hsmm = GaussianHSMM(n_states, reg=reg, reg_scale=1.0, n_iter=n_iter).fit(demos)   # reg in m^2, absolute
     velocities = [np.gradient(x, dt, axis=0) for x in demos]
     weights = [hsmm.predict_proba(x) for x in demos]
     if attractors not in ("segment_ends", "free"):
