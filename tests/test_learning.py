@@ -182,3 +182,58 @@ def test_compiled_and_numpy_forward_backward_agree():
         b = hsmm_module.forward_backward_numpy(log_b, pi, A, pmf, censored)
         for key in a:
             np.testing.assert_allclose(a[key], b[key], atol=1e-10, err_msg=key)
+
+
+@pytest.fixture(scope="module")
+def s_shape():
+    from hsmm_drake.data import load_lasa
+    return load_lasa("Sshape", 100)[0]
+
+
+@pytest.mark.parametrize("make", [GaussianMixture, GaussianHMM, GaussianHSMM])
+def test_the_same_data_in_other_units_gives_the_same_states(make, s_shape):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        unit = make(6).fit(s_shape)
+        labels = np.concatenate([unit.predict_proba(x).argmax(axis=1) for x in s_shape])
+        for factor in (1e-6, 1e6):
+            scaled = make(6).fit([factor * x for x in s_shape])
+            got = np.concatenate([scaled.predict_proba(factor * x).argmax(axis=1) for x in s_shape])
+            assert np.mean(got == labels) >= 0.99, factor
+            assert scaled.covariance_floor_ == pytest.approx(factor**2 * unit.covariance_floor_, rel=1e-9)
+            np.testing.assert_allclose(scaled.means_, factor * unit.means_, rtol=1e-6, atol=1e-6 * factor)
+
+
+def test_the_covariance_floor_is_relative_to_the_data_unless_reg_scale_is_given(s_shape):
+    X = np.vstack(s_shape)
+    model = GaussianMixture(3, reg=1e-3, n_iter=2).fit(s_shape)
+    assert model.covariance_floor_ == pytest.approx(1e-3 * np.trace(np.cov(X.T, bias=True)) / 2)
+    absolute = GaussianMixture(3, reg=1e-3, reg_scale=1.0, n_iter=2).fit(s_shape)
+    assert absolute.covariance_floor_ == 1e-3
+    for cov in absolute.covars_:
+        assert np.linalg.eigvalsh(cov).min() >= 1e-3 * (1 - 1e-9)
+    with pytest.raises(ValueError, match="reg_scale must be a finite number > 0"):
+        GaussianHSMM(3, reg_scale=0.0).fit(s_shape)
+
+
+def test_em_tolerance_is_a_change_per_sample():
+    demos = [left_right_hsmm(seed=0).sample(random_state=s)[0] for s in range(3)]
+    model = GaussianHSMM(3, tol=1e-3).fit(demos)
+    history = np.array(model.monitor_.history)
+    assert model.converged_ and abs(history[-1] - history[-2]) < 1e-3 * sum(len(x) for x in demos)
+    assert "per sample" in model.monitor_.stop_reason
+
+
+def test_e_step_memory_is_linear_in_the_sequence_length():
+    """N = 3000, K = 4, dmax = 3000: a lattice would take 288 MB; the segment E-step a few MB."""
+    import tracemalloc
+    rng = np.random.default_rng(5)
+    g, pi, A, _ = random_model(rng, 4, 2, 3, terminal=False)
+    pmf = np.full((4, 3000), 1.0 / 3000)
+    log_b = g.log_pdf(sample_points(rng, g, 3000))
+    hsmm_module.forward_backward(log_b[:50], pi, A, pmf[:, :50] * 60, True)     # compile outside the trace
+    tracemalloc.start()
+    stats = hsmm_module.forward_backward(log_b, pi, A, pmf, True)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert np.isfinite(stats["log_likelihood"]) and peak < 20e6, peak

@@ -25,12 +25,16 @@ class GaussianMixture(EMEstimator):
             than tol per sample.
         params: which parameters EM updates: 'w' weights, 'm' means, 'c' covariances.
         init_params: which parameters ``fit`` initializes (time bins); the others must already be set.
+
+    Attributes (after ``fit``): weights_, means_, covars_, covariance_floor_, monitor_, n_iter_,
+    converged_. ``n_parameters()`` (for ``bic``/``aic``): K - 1 weights, K D means and
+    K D (D + 1) / 2 covariances.
     """
 
     _letters = "wmc"
     _name = "GMM"
 
-    def __init__(self, n_states: int, reg: float = 1e-6, reg_scale: float | None = None, n_iter: int = 100,
+    def __init__(self, n_states: int, reg: float = 1e-6, reg_scale: float | None = None, n_iter: int = 300,
                  tol: float = TOL, params: str = "wmc", init_params: str = "wmc"):
         self.n_states, self.reg, self.reg_scale, self.n_iter, self.tol = n_states, reg, reg_scale, n_iter, tol
         self.params, self.init_params = params, init_params

@@ -97,13 +97,18 @@ class GaussianHMM(EMEstimator):
         params: parameters EM updates: 's' startprob, 't' transmat, 'm' means, 'c' covars.
         init_params: parameters ``fit`` initializes by time bins; the others must already be set
             (for example with ``from_params``), which is how a model can reuse another's Gaussians.
+
+    Attributes (after ``fit``): startprob_, transmat_, means_, covars_, covariance_floor_,
+    monitor_, n_iter_, converged_, mean_length_. ``n_parameters()`` (for ``bic``/``aic``): per state
+    D means and D (D + 1) / 2 covariances, plus the positive start and transition probabilities
+    less one per row (a left-right model: one per non-final state).
     """
 
     _letters = "stmc"
     _name = "HMM"
 
     def __init__(self, n_states: int, left_to_right: bool = True, reg: float = 1e-6, reg_scale: float | None = None,
-                 n_iter: int = 100, tol: float = TOL, params: str = "stmc", init_params: str = "stmc"):
+                 n_iter: int = 300, tol: float = TOL, params: str = "stmc", init_params: str = "stmc"):
         self.n_states, self.left_to_right, self.reg, self.reg_scale = n_states, left_to_right, reg, reg_scale
         self.n_iter, self.tol, self.params, self.init_params = n_iter, tol, params, init_params
 

@@ -204,12 +204,14 @@ class GaussianHSMM(EMEstimator):
 
     Args:
         n_states: number of states K.
-        dmax: longest duration, in steps. None: the paper's footnote 3 rule,
+        dmax: the longest duration, in steps: the domain d = 1..dmax of every duration pmf, and the
+            horizon of the online filters (``dmax_``). None: the paper's footnote 3 rule,
             ``ceil(3 * longest demonstration / K)``. A warning is given when a learned duration
-            presses against it (mean + 3 sd > dmax).
-            The E-step's cost follows the learned durations, not dmax: each state's sums run over
-            the durations where its pmf is positive (within about 12 sd of its mean), and memory
-            is O(N K + K dmax) whatever dmax is.
+            presses against it (mean + 3 sd > dmax_); refit with a larger dmax then. dmax costs
+            neither memory nor time by itself: the E-step keeps O(N K + K dmax) numbers, and each
+            state's sums run only over the durations its learned pmf makes possible
+            (``duration_support_``, about mean +- 12 sd), so an E-step costs
+            O(N K (K + support width)) whatever dmax is.
         left_to_right: start in state 0 and move one state on (the last state is terminal);
             otherwise every transition is allowed from the start.
         reg: covariance floor relative to the data's scale: every covariance gets
@@ -225,6 +227,14 @@ class GaussianHSMM(EMEstimator):
         n_iter, tol: EM stops after n_iter iterations or when the log-likelihood changes by less
             than tol per sample.
         params / init_params: as for GaussianHMM, plus 'd' for the durations.
+
+    Attributes (after ``fit``): startprob_, transmat_, means_, covars_, duration_means_,
+    duration_vars_, dmax_; covariance_floor_ (what reg added to every covariance, units^2);
+    duration_support_ ((K, 2) the shortest and longest durations with a positive probability: the
+    E-step's truncation); monitor_, n_iter_, converged_ (the EM run); mean_length_.
+    ``n_parameters()`` (for ``bic``/``aic``) counts the free parameters EM learns: per state D means,
+    D (D + 1) / 2 covariances and 2 duration parameters, plus the positive start and transition
+    probabilities less one per row (a left-right model has none).
     """
 
     _letters = "stmcd"
@@ -232,7 +242,7 @@ class GaussianHSMM(EMEstimator):
 
     def __init__(self, n_states: int, dmax: int | None = None, left_to_right: bool = True, reg: float = 1e-6,
                  reg_scale: float | None = None, min_duration_var: float = 0.5, right_censored: bool = False,
-                 n_iter: int = 100, tol: float = TOL, params: str = "stmcd", init_params: str = "stmcd"):
+                 n_iter: int = 300, tol: float = TOL, params: str = "stmcd", init_params: str = "stmcd"):
         self.n_states, self.dmax, self.left_to_right = n_states, dmax, left_to_right
         self.reg, self.reg_scale = reg, reg_scale
         self.min_duration_var, self.right_censored = min_duration_var, right_censored
@@ -295,6 +305,8 @@ class GaussianHSMM(EMEstimator):
         self._set_covariance_floor(demos)
         self._initialize(demos, k)
         self._run_em(demos, n_iter, tol)
+        tables = DurationTables(self.duration_pmf())
+        self.duration_support_ = np.column_stack([tables.lo, tables.hi])
         self._warn_if_durations_press_dmax()
         return self
 
