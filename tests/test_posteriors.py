@@ -60,6 +60,13 @@ def off_data(rng, gaussians, T, offset):
 cases = st.tuples(st.integers(0, 2**31 - 1), st.integers(2, 4), st.integers(1, 2), st.sampled_from(OFFSETS))
 
 
+def draw(case):
+    """(rng, K random Gaussians in D dimensions, K, offset) of a hypothesis case."""
+    seed, K, D, offset = case
+    rng = np.random.default_rng(seed)
+    return rng, random_gaussians(rng, K, D), K, offset
+
+
 def assert_close(got, want, tol, what):
     assert not np.isnan(got).any(), f"{what}: NaN"
     np.testing.assert_allclose(got, want, rtol=0, atol=tol, err_msg=what)
@@ -73,9 +80,7 @@ def assert_log_likelihood(got, want):
 @SETTINGS
 @given(cases, st.integers(2, 9), st.booleans(), st.booleans(), st.booleans())
 def test_hsmm_forward_backward_equals_the_expanded_chain_smoother(case, dmax, censored, gaussian_pmf, sparse):
-    seed, K, D, offset = case
-    rng = np.random.default_rng(seed)
-    g = random_gaussians(rng, K, D)
+    rng, g, K, offset = draw(case)
     pi, A, pmf = rng.dirichlet(np.ones(K)), random_transmat(rng, K, True, sparse), random_pmf(rng, K, dmax, gaussian_pmf)
     log_b = g.log_pdf(off_data(rng, g, int(rng.integers(K, 30)), offset))
     want = hsmm_smoother(log_b, pi, A, pmf, censored)
@@ -98,9 +103,7 @@ def test_hsmm_forward_backward_equals_the_expanded_chain_smoother(case, dmax, ce
 @SETTINGS
 @given(cases, st.booleans())
 def test_hsmm_predict_proba_and_score_are_exact_off_the_data(case, right_censored):
-    seed, K, D, offset = case
-    rng = np.random.default_rng(seed)
-    g = random_gaussians(rng, K, D)
+    rng, g, K, offset = draw(case)
     dmax = int(rng.integers(4, 15))
     model = GaussianHSMM.from_params(np.eye(K)[0], np.eye(K, k=1), g.means, g.covars,
                                      rng.uniform(2, dmax, size=K), rng.uniform(0.5, 6.0, size=K), dmax=dmax,
@@ -127,9 +130,7 @@ def test_hsmm_predict_proba_and_score_are_exact_off_the_data(case, right_censore
 @SETTINGS
 @given(cases, st.booleans())
 def test_hmm_forward_backward_and_estimator_are_exact_off_the_data(case, sparse):
-    seed, K, D, offset = case
-    rng = np.random.default_rng(seed)
-    g = random_gaussians(rng, K, D)
+    rng, g, K, offset = draw(case)
     A = random_transmat(rng, K, False, sparse)
     pi = rng.dirichlet(np.ones(K))
     X = off_data(rng, g, int(rng.integers(1, 40)), offset)
@@ -148,9 +149,7 @@ def test_hmm_forward_backward_and_estimator_are_exact_off_the_data(case, sparse)
 @SETTINGS
 @given(cases)
 def test_gmm_posteriors_and_score_are_exact_off_the_data(case):
-    seed, K, D, offset = case
-    rng = np.random.default_rng(seed)
-    g = random_gaussians(rng, K, D)
+    rng, g, K, offset = draw(case)
     model = GaussianMixture.from_params(rng.dirichlet(np.ones(K)), g.means, g.covars)
     X = off_data(rng, g, 25, offset)
     resp, ll = gmm_posteriors(model.gaussians.log_pdf(X), model.weights_)
