@@ -92,10 +92,8 @@ def test_hsmm_forward_backward_equals_the_expanded_chain_smoother(case, dmax, ce
         return
     for path in paths:
         got = path(log_b, pi, A, pmf, censored)
-        # the numpy lattice loses eps x |log L| far from the data (see forward_backward_numpy)
-        tol = AGREEMENT if path is hsmm_module.forward_backward else AGREEMENT + 1e-15 * abs(want["log_likelihood"])
         for key in ("gamma", "start", "trans", "durations"):
-            assert_close(got[key], want[key], tol, f"{path.__name__} {key} at {offset} sd")
+            assert_close(got[key], want[key], AGREEMENT, f"{path.__name__} {key} at {offset} sd")
         assert_log_likelihood(got["log_likelihood"], want["log_likelihood"])
         assert_log_likelihood(got["log_likelihood_backward"], want["log_likelihood"])
 

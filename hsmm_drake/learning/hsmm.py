@@ -4,9 +4,10 @@ The E-step (Yu 2010, Guedon 2003) works on segments: the forward pass keeps the 
 segment of each state starts and ends at each sample, the backward pass the same given the future,
 and the cumulative log-likelihood of each state gives every segment's emission product. Duration
 counts, transitions and state posteriors all follow from these O(N K) numbers, so no
-(N, K, dmax) lattice is stored. Both passes work in log space with exact rescaled sums
-(``_kernels.hsmm_em_pass``; ``forward_backward_numpy`` is the log-space lattice twin), so the
-posteriors are exact to rounding for any finite input, however far from the model.
+(N, K, dmax) lattice is stored. Both passes work in log space with exact rescaled sums and keep the
+growing log-values as double-doubles (``_kernels.hsmm_em_pass``, compiled; ``forward_backward_numpy``
+its numpy twin), so the posteriors are exact to rounding for any finite input, however far from the
+model.
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ from .. import _kernels
 from ._checks import (check_demonstrations, check_log_densities, check_positive, check_probability_vector,
                       check_transmat)
 from ._em import TOL, EMEstimator, free_probabilities
+from ._estep_numpy import forward_backward_numpy
 from .gaussian import GaussianSet, check_gaussians
-from .hmm import (GaussianHMM, _logsumexp, _safe_log, initialize_gaussians_and_start, normalized_rows,
-                  update_gaussians)
+from .hmm import GaussianHMM, initialize_gaussians_and_start, normalized_rows, update_gaussians
 from .init import left_to_right_transmat, mean_bin_length
 
 PMF_FLOOR = 1e-30   # duration probabilities below PMF_FLOOR * max are set to zero (no subnormals)
@@ -105,94 +106,6 @@ def forward_backward(log_b, startprob, transmat, pmf, right_censored: bool, tabl
 
 _IMPOSSIBLE = {False: "no segment can end at the last sample",
                True: "no segmentation with durations up to dmax explains every sample"}
-
-
-def _dd_add(hi, lo, x):
-    """(hi + lo) + x as a double-double pair (Knuth's two-sum): running sums of large log-values stay
-    exact, so that their differences (the posteriors) are exact too."""
-    s = hi + x
-    bb = s - hi
-    e = (hi - (s - bb)) + (x - bb) + lo
-    h = s + e
-    return h, e - (h - s)
-
-
-def forward_backward_numpy(log_b, startprob, transmat, pmf, right_censored: bool):
-    """The same statistics on the (state, remaining duration) lattice in log space, one step at a time.
-
-    The lattice is kept for one step only (O(K dmax)); segment starts and ends are stored (O(N K))
-    and give the state posteriors, as in the compiled kernel. Each sample's largest log-density is
-    taken out and every lattice is renormalized to a zero maximum at every step; the offsets are
-    accumulated as double-double sums, so nothing can overflow, underflow or lose its precision.
-    """
-    log_b = np.asarray(log_b, dtype=float)
-    n, k = log_b.shape
-    dmax = pmf.shape[1]
-    log_pi, log_a, log_p = _safe_log(np.asarray(startprob, float)), _safe_log(np.asarray(transmat, float)), _safe_log(pmf)
-    top = log_b.max(axis=1)
-    lb = log_b - top[:, None]
-    log_s = np.empty((n, k))           # segment starts at t, offset by scale[t - 1]
-    log_e = np.empty((n, k))           # segment ends at t, offset by scale[t]
-    scale = [(0.0, 0.0)] * (n + 1)     # scale[t + 1]: the offset of the forward quantities at t
-    pred = log_pi[:, None] + log_p     # in i at t with d steps left (before x_t)
-    log_s[0] = log_pi
-    for t in range(n):
-        m = (lb[t] + pred.max(axis=1)).max()
-        if not np.isfinite(m):
-            raise FloatingPointError(f"the sequence is impossible under the model at sample {t}")
-        filt = pred + (lb[t] - m)[:, None]      # lb - m is exact where it matters: no large sum is rounded
-        scale[t + 1] = _dd_add(*_dd_add(*scale[t], top[t]), m)
-        log_e[t] = filt[:, 0]
-        if t + 1 < n:
-            s = _logsumexp(filt[:, 0][:, None] + log_a, axis=0)
-            log_s[t + 1] = s
-            pred = np.empty((k, dmax))
-            pred[:, :-1] = np.logaddexp(s[:, None] + log_p[:, :-1], filt[:, 1:])
-            pred[:, -1] = s + log_p[:, -1]
-    ends = _logsumexp(filt, axis=1) if right_censored else filt[:, 0]
-    log_l = _logsumexp(ends, axis=0)
-    if not np.isfinite(log_l):
-        raise FloatingPointError(_IMPOSSIBLE[bool(right_censored)])
-    gamma = np.empty((n, k))
-    gamma[-1] = np.exp(ends - log_l)
-    log_l = _dd_add(*scale[n], log_l)
-
-    def offset(a, b):                  # scale a + scale b - log-likelihood, as one double
-        return (a[0] + b[0] - log_l[0]) + (a[1] + b[1] - log_l[1])
-
-    trans = np.zeros((k, k))
-    dur = np.zeros((k, dmax))
-    bwd = np.zeros((k, dmax))          # x_{t+1..} given i at t with d steps left
-    if not right_censored:
-        bwd[:, 1:] = -np.inf
-    bscale = (0.0, 0.0)
-    for t in range(n - 1, -1, -1):
-        if t < n - 1:
-            terms = log_a + phis_next[None, :]                  # end i at t, start j at t+1
-            log_phi = _logsumexp(terms, axis=1)
-            base = offset(scale[t + 1], gscale_next)
-            p_end = np.exp(log_e[t] + log_phi + base)
-            trans += np.exp(log_e[t][:, None] + terms + base)
-            gamma[t] = np.maximum(gamma[t + 1] + p_end - p_start_next, 0.0)
-            bwd = np.empty((k, dmax))
-            bwd[:, 0] = log_phi
-            bwd[:, 1:] = g[:, :-1]
-            m = bwd.max()
-            m = m if np.isfinite(m) else 0.0
-            bwd -= m
-            bscale = _dd_add(*gscale_next, m)
-        m = (lb[t] + bwd.max(axis=1)).max()
-        m = m if np.isfinite(m) else 0.0
-        g = bwd + (lb[t] - m)[:, None]                          # start at t with duration d
-        gscale = _dd_add(*_dd_add(*bscale, top[t]), m)
-        phis = _logsumexp(log_p + g, axis=1)
-        base = offset(scale[t], gscale)
-        p_start = np.exp(log_s[t] + phis + base)
-        dur += np.exp(log_s[t][:, None] + log_p + g + base)
-        p_start_next, phis_next, gscale_next = p_start, phis, gscale
-    back = _dd_add(*gscale, float(_logsumexp(log_pi + phis, axis=0)))
-    return {"gamma": gamma, "start": p_start, "trans": trans, "durations": dur,
-            "log_likelihood": log_l[0] + log_l[1], "log_likelihood_backward": back[0] + back[1]}
 
 
 class GaussianHSMM(EMEstimator):
