@@ -48,6 +48,12 @@ def select_n_states(demos, candidates, estimator=GaussianHSMM, criterion: str = 
 
     Raises:
         ValueError: no candidates, a bad candidate or criterion, or no candidate could be fitted.
+
+    Note: the criteria count every sample as independent given its state. Samples of a smooth
+    demonstration are strongly correlated, so on such data BIC keeps improving with more states
+    (measured: the largest of 2..12 for 27 of the 30 LASA shapes, 22 and 20 states for the melody
+    and railway demonstrations where the paper used 11 and 8; see
+    tests/benchmarks/bench_model_selection.py). It recovers K on data that follow the model.
     """
     if criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
