@@ -37,7 +37,7 @@ def learn_skill(raw_demos, control_period: float, n_states: int, downsample: int
     demos = [np.asarray(x, dtype=float)[::downsample] for x in raw_demos]
     return Skill.fit(demos, control_period * downsample, n_states, stability="via_points", eps=eps,
                      formulation=formulation, attractors=attractors,
-                     hsmm_options={"reg": reg, "n_iter": n_iter})
+                     hsmm_options={"reg": reg, "reg_scale": 1.0, "n_iter": n_iter})   # reg in m^2, absolute
 
 
 CORNERS = {(1.0, 0.0): "gmm", (1.0, 1.0): "hsmm", (0.0, 1.0): "thsmm"}
