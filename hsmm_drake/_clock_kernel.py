@@ -47,8 +47,8 @@ def timespace_step_numpy(pred, log_b, lam, behind_of, free_of, transmat, pmf):
     total = mix.sum()
     h = mix / total if total > 1e-300 else hs.copy()
     lam_pos = lam @ hs
-    opening = 1.0 - np.maximum(0.0, lam - lam_pos) * (hs @ behind_of)
-    rate = lam + (1.0 - lam) * (hs @ free_of)
+    opening = np.clip(1.0 - np.maximum(0.0, lam - lam_pos) * (hs @ behind_of), 0.0, 1.0)
+    rate = np.minimum(1.0, lam + (1.0 - lam) * (hs @ free_of))
     tick = rate[:, None] * pred
     ends = tick[:, 0]
     flow = ends[:, None] * transmat * opening[None, :]
@@ -93,8 +93,8 @@ def _timespace_step_loops(pred, log_b, lam, behind_of, free_of, transmat, pmf):
             behind += hs[i] * behind_of[i, j]
             free += hs[i] * free_of[i, j]
         excess = lam[j] - lam_pos
-        opening[j] = 1.0 - (excess if excess > 0.0 else 0.0) * behind
-        rate[j] = lam[j] + (1.0 - lam[j]) * free
+        opening[j] = min(1.0, max(0.0, 1.0 - (excess if excess > 0.0 else 0.0) * behind))
+        rate[j] = min(1.0, lam[j] + (1.0 - lam[j]) * free)      # rounding must not push a rate past 1
     start = np.zeros(k)
     stay = np.empty(k)
     for i in range(k):

@@ -93,7 +93,7 @@ _MAX_STATES, _MAX_DIMS = 10_000, 1_000
 _MAX_DMAX, _MAX_FILTER = 1_000_000, 10_000_000        # dmax, and K * dmax (the HSMM filter's size)
 _MAX_ABS = 1e100                                      # means, systems, goal
 _DURATION_MEAN_MAX, _DURATION_VAR_RANGE = 1e9, (1e-6, 1e18)
-_HYPERPARAMETERS = ("dmax", "left_to_right", "reg", "min_duration_var", "right_censored", "n_iter", "tol",
+_HYPERPARAMETERS = ("dmax", "left_to_right", "reg", "reg_scale", "min_duration_var", "right_censored", "n_iter", "tol",
                     "params", "init_params")
 _LEARNED = ("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_", "dmax_")
 
@@ -343,7 +343,8 @@ def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems
             raise _Invalid(f"{name} contains NaN or inf")
     dmax = _scalar(entries, "dmax", "iu", "an integer")
     _check_ranges(arrays, int(dmax))
-    hyper = _load_hyperparameters(_string(entries, "hyperparameters"))
+    hyper = _load_hyperparameters(_string(entries, "hyperparameters"),
+                                  int(_scalar(entries, "version", "iu", "an integer")))
     metadata = _loads(_string(entries, "metadata"), "metadata")
 
     model_dmax = hyper.pop("dmax")
@@ -448,8 +449,10 @@ def _loads(text: str, what: str) -> dict:
     return value
 
 
-def _load_hyperparameters(text: str) -> dict[str, Any]:
+def _load_hyperparameters(text: str, version: int = VERSION) -> dict[str, Any]:
     hyper = _loads(text, "hyperparameters")
+    if version == 1 and "reg_scale" not in hyper:
+        hyper["reg_scale"] = 1.0            # version 1 models had an absolute covariance floor
     missing = [name for name in _HYPERPARAMETERS if name not in hyper]
     unknown = sorted(set(hyper) - set(_HYPERPARAMETERS))
     if missing or unknown:
@@ -481,6 +484,10 @@ def _load_hyperparameters(text: str) -> dict[str, Any]:
         dmax = hyper["dmax"]
         if dmax is not None and (isinstance(dmax, bool) or not isinstance(dmax, int) or dmax < 1):
             raise _Invalid(f"hyperparameter dmax must be an integer >= 1 or null, got {dmax!r}")
+        scale = hyper["reg_scale"]
+        if scale is not None:
+            number("reg_scale")
+            check_positive("reg_scale", scale)
     except _Invalid:
         raise
     except ValueError as err:

@@ -240,7 +240,7 @@ CORRUPTIONS = {
     "metadata not object": (dict(metadata=np.array("[1, 2]")), r"malformed metadata JSON: expected an object"),
     "hyperparameters JSON": (dict(hyperparameters=np.array("{")), r"malformed hyperparameters JSON"),
     "hyperparameter value": (dict(hyperparameters=np.array(
-        '{"dmax": null, "left_to_right": true, "reg": -1, "min_duration_var": 0.5, "right_censored": false, '
+        '{"dmax": null, "left_to_right": true, "reg": -1, "reg_scale": null, "min_duration_var": 0.5, "right_censored": false, '
         '"n_iter": 10, "tol": 0.001, "params": "stmcd", "init_params": "stmcd"}')), r"reg must be a finite number"),
     "hyperparameter missing": (dict(hyperparameters=np.array('{"dmax": null}')), r"hyperparameters: missing left_to_right, reg"),
 }

@@ -50,7 +50,7 @@ class LinearSystemBank(LeafSystem):
 
     def _calc_velocity(self, context, output: BasicVector):
         x, h = self._position.Eval(context), self._weights.Eval(context)
-        if not (math.isfinite(x.sum()) and math.isfinite(h.sum())) or h.min() < 0.0:
+        if not (math.isfinite(x.sum()) and math.isfinite(h.sum())) or h.min() < -1e-9:
             raise ValueError(f"LinearSystemBank: input 'position' must be finite and input 'weights' finite and "
-                             f"non-negative, got position {x} and weights {h}")
+                             f"non-negative (to rounding, 1e-9), got position {x} and weights {h}")
         output.SetFromVector(self._field(x, h))
