@@ -1,18 +1,21 @@
-"""Where the hsmm_drake robot and scene models live, a parser that finds them, frame lookup.
+"""The hsmm_drake robot and scene models, a parser that finds them, frame lookup.
 
-The models are not Python data: they sit in the repository's top-level ``models/`` folder,
-beside its ``package.xml`` (package name ``hsmm_drake``), and are referred to by URLs such as
-``package://hsmm_drake/wam7/wam7.urdf``.
+The model files (URDF, SDF, scene directives) are package data of this subpackage
+(``hsmm_drake/models/``), beside its ``package.xml`` (package name ``hsmm_drake``), and are
+referred to by URLs such as ``package://hsmm_drake/wam7/wam7.urdf``.
 
-Locating the folder: hsmm_drake is installed editable (``pip install -e .``), so the folder is
-found one level above the ``hsmm_drake/`` package directory. Set the environment variable
-``HSMM_DRAKE_MODELS`` to a folder holding the same ``package.xml`` to use another copy (for a
-non-editable install, for instance).
+Locating the folder: :func:`models_dir` asks ``importlib.resources`` for this subpackage's
+files, so the models are found the same way whether hsmm_drake is installed editable
+(``pip install -e .``) or from a wheel. The models live under the package rather than in a
+top-level folder mapped in at build time: one copy, found by the import system itself, with
+no build-time remapping for an editable install to get wrong. Set the environment variable
+``HSMM_DRAKE_MODELS`` to a folder holding the same ``package.xml`` to use another copy.
 """
 
 from __future__ import annotations
 
 import os
+from importlib import resources
 from pathlib import Path
 
 from pydrake.multibody.parsing import PackageMap, Parser
@@ -43,11 +46,11 @@ def models_dir() -> Path:
         FileNotFoundError: if the folder (or its ``package.xml``) does not exist.
     """
     override = os.environ.get(ENV_VAR)
-    folder = Path(override) if override else Path(__file__).resolve().parent.parent / "models"
+    folder = Path(override) if override else Path(str(resources.files(__name__)))
     if not (folder / "package.xml").is_file():
         raise FileNotFoundError(
             f"hsmm_drake models not found: {folder / 'package.xml'} does not exist "
-            f"(install hsmm_drake editable or set {ENV_VAR})"
+            f"({'check ' + ENV_VAR if override else 'the installation lacks its package data'})"
         )
     return folder
 
