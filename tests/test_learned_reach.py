@@ -9,9 +9,10 @@ import warnings
 import numpy as np
 import pytest
 
-from hsmm_drake.scenes.robot_task import learn_skill, reproduce
-from hsmm_drake.scenes.wam import WamScenario
-from hsmm_drake.systems.teacher import KinestheticTeacher, TeacherPath
+from hsmm_drake.scenes import robot_task
+from hsmm_drake.scenes.robot_task import RobotTask, TaskConfig, learn_skill
+from hsmm_drake.scenes.station import WamScenario
+from hsmm_drake.systems.teacher import TeacherPath
 
 START = np.array([0.124, 0.0, 1.205])       # the pusher tip in the scenario's default pose
 TARGET = np.array([0.10, -0.25, 0.95])
@@ -23,19 +24,35 @@ def _distance_to_segment(X, a, b):
     return np.linalg.norm(X - (a + s[:, None] * u), axis=1)
 
 
+class Reach(RobotTask):
+    """The smallest task: a straight reach, with nothing to monitor (the protocol's defaults)."""
+
+    name = "reach"
+
+    def scenario(self, perturbations=()):
+        return WamScenario(perturbations=list(perturbations))
+
+    def teacher_path(self):
+        return TeacherPath(via_points=[TARGET.tolist()], times=[2.0], position_noise=0.003, timing_noise=0.03,
+                           rest=0.8)
+
+    @property
+    def run_duration(self):
+        return 4.0
+
+
 @pytest.fixture(scope="module")
 def reach():
-    scenario = WamScenario()
-    teacher = KinestheticTeacher(TeacherPath(via_points=[TARGET.tolist()], times=[2.0], position_noise=0.003,
-                                             timing_noise=0.03, rest=0.8), seed=1)
-    raw, period = teacher.record(scenario, n_demos=2)
+    task = Reach(TaskConfig(n_states=3, eps=1.0, seed=1, attractors="segment_ends"))
+    raw, period = robot_task.record_demonstrations(task)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        skill = learn_skill(raw, period, n_states=3, downsample=10, eps=1.0)
+        skill = learn_skill((raw, period), n_states=3, downsample=10, eps=1.0)
     results = {}
-    for name, (w1, w2) in (("gmm", (1.0, 0.0)), ("hsmm", (1.0, 1.0)), ("thsmm", (0.0, 1.0))):
-        built, sim = reproduce(skill, scenario, w1, w2, 4.0)
-        results[name] = built.end_effector_positions(sim)
+    for name in ("w1=1,w2=0", "w1=1,w2=1", "w1=0,w2=1"):
+        result = robot_task.run(task, skill, name)
+        results[result.weighting] = result.positions
+    assert set(results) == {"gmm", "hsmm", "thsmm"}
     return raw, results
 
 

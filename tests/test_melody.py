@@ -5,23 +5,21 @@ import warnings
 import numpy as np
 import pytest
 
-from hsmm_drake.scenes.melody import BUTTONS, MelodyConfig, learn, run_melody, white_release_time
-
-KEY = "leave_white_to_reach_red"
+from hsmm_drake.scenes import robot_task
+from hsmm_drake.scenes.melody import BUTTONS, KEY, MelodyResult, MelodyTask
 
 
 @pytest.fixture(scope="module")
 def melody():
-    config = MelodyConfig()
+    task = MelodyTask()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        skill = learn(config)
+        skill = robot_task.learn(task)
     runs = {}
     for w in ("thsmm", "gmm"):
-        normal = run_melody(skill, config, w)
-        start = white_release_time(normal["timing"]) + config.hold_after_white
-        runs[w] = (normal, run_melody(skill, config, w, start, config.hold_duration))
-    return skill, config, runs
+        normal = robot_task.run(task, skill, w)
+        runs[w] = (normal, robot_task.run(task, skill, w, *task.default_hold(normal)))
+    return skill, task.config, runs
 
 
 def test_demonstrations_and_model(melody):
@@ -33,15 +31,16 @@ def test_demonstrations_and_model(melody):
 def test_both_weightings_play_the_melody_in_order_with_the_demonstrated_interval(melody):
     _, _, runs = melody
     for w, (normal, _) in runs.items():
-        timing = normal["timing"]
+        assert isinstance(normal, MelodyResult)
+        timing = normal.timing
         assert [n for _, n in timing["presses"]] == list(BUTTONS), w
         assert timing[KEY] == pytest.approx(2.5, abs=0.5), w
 
 
 def test_after_a_hold_thsmm_keeps_the_interval_and_gmm_is_delayed_by_about_the_hold(melody):
     _, config, runs = melody
-    thsmm_normal, thsmm_held = (r["timing"] for r in runs["thsmm"])
-    gmm_normal, gmm_held = (r["timing"] for r in runs["gmm"])
+    thsmm_normal, thsmm_held = (r.timing for r in runs["thsmm"])
+    gmm_normal, gmm_held = (r.timing for r in runs["gmm"])
     assert thsmm_held["order_correct"] and gmm_held["order_correct"]
     assert abs(thsmm_held[KEY] - thsmm_normal[KEY]) < 0.5
     delay = gmm_held[KEY] - gmm_normal[KEY]
@@ -53,8 +52,8 @@ def test_weights_during_the_hold(melody):
     _, config, runs = melody
     for w, moving in (("gmm", False), ("thsmm", True)):
         held = runs[w][1]
-        t, H = held["weight_times"], held["weights"]
-        start, duration = held["hold"]
+        t, H = held.weight_times, held.weights
+        start, duration = held.hold
         inside = (t > start + 0.1) & (t < start + duration - 0.05)
         change = np.abs(np.diff(H[inside], axis=0)).sum()
         assert (change > 0.5) == moving, (w, change)

@@ -16,6 +16,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from hsmm_drake import railway as rw
+from hsmm_drake.scenes import railway_task
 from hsmm_drake.models import WAM_ON_TABLE_URL, make_parser, models_dir
 from hsmm_drake.systems.track_monitor import (TrackMonitor, add_grasp, grasp_force_in_world,
                                               nadal_ratio)
@@ -31,8 +32,8 @@ def _scene_plant(with_wam=False, time_step=0.0, finalize=True):
         from hsmm_drake.models import resolve_url
         base = list(LoadModelDirectives(resolve_url(WAM_ON_TABLE_URL)).directives)
     else:
-        base = rw.table_directives()
-    ProcessModelDirectives(ModelDirectives(directives=base + rw.railway_directives()), plant,
+        base = railway_task.table_directives()
+    ProcessModelDirectives(ModelDirectives(directives=base + railway_task.railway_directives()), plant,
                            make_parser(plant))
     if finalize:
         plant.Finalize()
@@ -82,7 +83,7 @@ def test_urdf_parses_with_a_curvilinear_joint(plant):
 def test_placement_matches_the_directives(track):
     assert np.allclose(track.X_WT.translation(), rw.DEFAULT_PLACEMENT)
     assert np.allclose(track.X_WT.rotation().matrix(), np.eye(3))
-    assert np.allclose(rw.default_railway().X_WT.GetAsMatrix4(), track.X_WT.GetAsMatrix4())
+    assert np.allclose(railway_task.track().X_WT.GetAsMatrix4(), track.X_WT.GetAsMatrix4())
 
 
 def test_centreline_matches_forward_kinematics(plant, track):
@@ -390,8 +391,8 @@ class _Puller(LeafSystem):
 def _pull(duration, s0=0.0, terminate=False, **puller):
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.002), builder)
-    ProcessModelDirectives(ModelDirectives(directives=rw.table_directives()
-                                           + rw.railway_directives()), plant, make_parser(plant))
+    ProcessModelDirectives(ModelDirectives(directives=railway_task.table_directives()
+                                           + railway_task.railway_directives()), plant, make_parser(plant))
     plant.Finalize()
     track = rw.RailwayTrack.from_plant(plant)
     hand = builder.AddSystem(_Puller(plant, track, **puller))
@@ -459,14 +460,18 @@ def test_small_lift_does_not_derail_but_a_lift_above_the_weight_does():
 # ---- the railway in the WAM scene ---------------------------------------------------------
 
 def test_railway_in_the_wam_scene():
-    from hsmm_drake.scenes.wam import WamScenario, build_wam_diagram
+    from pydrake.systems.analysis import Simulator
 
-    scenario = WamScenario(directives=rw.railway_directives())
-    wam = build_wam_diagram(scenario)
-    assert wam.plant.HasModelInstanceNamed("railway")
-    monitor_track = rw.RailwayTrack.from_plant(wam.plant)
+    from hsmm_drake.scenes.station import WamScenario, make_wam_station, plant_of
+
+    station = make_wam_station(WamScenario(directives=railway_task.railway_directives()))
+    plant = plant_of(station)
+    assert plant.HasModelInstanceNamed("railway")
+    monitor_track = rw.RailwayTrack.from_plant(plant)
     assert np.allclose(monitor_track.X_WT.translation(), rw.DEFAULT_PLACEMENT)
-    sim = wam.simulate(0.1)
-    q = wam.plant.GetPositions(wam.plant.GetMyContextFromRoot(sim.get_context()),
-                               wam.plant.GetModelInstanceByName("railway"))
+    context = station.CreateDefaultContext()
+    station.GetInputPort("velocity_command").FixValue(context, np.zeros(3))
+    sim = Simulator(station, context)
+    sim.AdvanceTo(0.1)
+    q = plant.GetPositions(plant.GetMyContextFromRoot(sim.get_context()), plant.GetModelInstanceByName("railway"))
     assert np.allclose(q, 0.0, atol=1e-6)  # the train rests at the start of its track

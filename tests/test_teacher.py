@@ -6,8 +6,9 @@ from pydrake.multibody.parsing import LoadModelDirectives, ProcessModelDirective
 from pydrake.multibody.plant import MultibodyPlant
 
 from hsmm_drake import models
-from hsmm_drake.scenes.wam import WamScenario
-from hsmm_drake.systems.teacher import GuidingHand, KinestheticTeacher, Reference, TeacherPath
+from hsmm_drake.scenes.station import WamScenario
+from hsmm_drake.scenes.teacher import KinestheticTeacher
+from hsmm_drake.systems.teacher import GuidingHand, Reference, TeacherPath
 
 START = np.array([0.1242, 0.0, 1.2045])  # the pusher tip in the ready pose
 PATH = TeacherPath(via_points=[list(START + [0.05, 0.15, -0.10]),

@@ -1,7 +1,7 @@
 """The model railway task (Sec. IV, Fig. 3 bottom): the WAM guides a train over a bridge.
 
 Space matters here: the hand holds the train's coupling through a compliant grasp
-(:func:`~hsmm_drake.systems.track_monitor.add_grasp`), so wherever the arm goes the train is
+(a :class:`~hsmm_drake.scenes.station.GraspConfig` of the scenario), so wherever the arm goes the train is
 pulled. After a person holds the arm, the GMM weighting (w1 = 1, w2 = 0) resumes from where the
 arm was stopped and keeps the path: the train stays on its track and arrives late by the hold.
 The tHSMM weighting (w1 = 0, w2 = 1) has moved on during the hold: the arm executes the later
@@ -9,13 +9,13 @@ linear systems from where it was stopped, cuts across the curve ahead and pulls 
 sideways across its rails; :class:`~hsmm_drake.systems.track_monitor.TrackMonitor` judges by
 Nadal's flange-climb limit whether a real train would have left the rails.
 
-Setup (numbers in :class:`RailwayConfig` and in :mod:`hsmm_drake.railway`):
+Setup (numbers in :class:`RailwayConfig` and in :mod:`hsmm_drake.railway.geometry`):
 
 - the track of :data:`hsmm_drake.railway.DEFAULT_TRACK` on the table in front of the WAM
   (0.951 m, two 90 deg curves of radius 0.15 m, a 35 mm bridge on the straight between them);
 - the grasp acts at the controlled point ``pusher::tip`` (the ball centre), so the arm is
   controlled, demonstrated, perturbed and measured at the point that holds the train; its
-  spring (150 N/m, 3 N s/m, the add_grasp defaults) lets the level train derail under a
+  spring (150 N/m, 3 N s/m, the GraspConfig defaults) lets the level train derail under a
   lateral stretch of 22 mm (3.30 N), less when the hand also lifts it, more when it presses down;
 - the arm starts with the tip on the coupling at s = 0 (joint positions by a small IK,
   :func:`start_positions`), so the grasp starts unstretched;
@@ -23,7 +23,11 @@ Setup (numbers in :class:`RailwayConfig` and in :mod:`hsmm_drake.railway`):
   (0.14 m/s on the plain track, 0.08 m/s over the bridge, 9.1 s) with the grasp acting, so the
   train moves with the hand as it would in a real demonstration.
 
-Measured (diagrams/railway.py; see the railway issue's report): GMM keeps the train on its
+:class:`RailwayTask` supplies the scenario (with the grasp), the teacher's path, the track
+monitor and the :class:`RailwayResult`; :mod:`hsmm_drake.scenes.robot_task` does the rest. This
+module also places the track in the WAM scene (:func:`railway_directives`, :func:`track`).
+
+Measured (``hsmm-drake railway``; see the railway issue's report): GMM keeps the train on its
 track in every run; tHSMM deviates 2-9 times as far from the path after a hold in the first
 curve, and derails the train when the hold begins as the arm enters that curve.
 """
@@ -33,36 +37,32 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from pydrake.geometry import Rgba, Sphere
 from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import LoadModelDirectives
 from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.multibody.tree import LinearBushingRollPitchYaw
 from pydrake.systems.primitives import LogVectorOutput
 
-from ..railway import DEFAULT_TRACK, MODEL_NAME, RailwayTrack, default_railway, railway_directives
-from ..systems.bank import LinearSystemBank
-from ..systems.teacher import KinestheticTeacher, TeacherPath
-from ..systems.track_monitor import TrackMonitor, add_grasp
-from ..skill import Skill
-from .robot_task import WEIGHTINGS, hold, learn_skill, weighter_for
-from .wam import WamScenario, build_wam_diagram, scene_directives
+from ..models import WAM_ON_TABLE_URL, resolve_url
+from ..railway import (COUPLING_FRAME, DEFAULT_TRACK, MODEL_NAME, RAILWAY_SCENE_URL, RailwayTrack)
+from ..systems.teacher import TeacherPath
+from ..systems.track_monitor import TrackMonitor
+from .robot_task import HoldJob, RobotTask, RunResult, TaskConfig
+from .station import GraspConfig, WamScenario, grasps_of, plant_of, scene_directives, visualizer_of
 
 GRASP_FRAME = "pusher::tip"
 """The hand's grip point: the controlled end-effector point of the WAM scenes."""
 
 
 @dataclasses.dataclass
-class RailwayConfig:
+class RailwayConfig(TaskConfig):
     """The task, its grasp and its learning; lengths in m, times in s, forces in N."""
-    n_demos: int = 2                 # as in the paper
     n_states: int = 8                # as in the paper
-    downsample: int = 10             # learn at 20 ms from the 2 ms control-rate recording
-    reg: float = 1e-4                # m^2 added to the output covariances (1 cm spread at least)
-    eps: float = 1e-3                # contraction margin of the linear systems (1/s); see learn()
-    attractors: str = "free"         # b_i free, as in the paper's fit; see learn()
+    eps: float = 1e-3                # contraction margin of the linear systems (1/s); see RailwayTask
+    attractors: str = "free"         # b_i free, as in the paper's fit; see RailwayTask
     grasp_stiffness: float = 150.0   # N/m: a soft grip (22 mm of lateral stretch derails)
     grasp_damping: float = 3.0       # N s/m
     speed: float = 0.14              # the teacher's speed along the plain track (m/s)
@@ -74,9 +74,7 @@ class RailwayConfig:
     rest: float = 0.5                # the teacher rests at the end before the recording stops
     hold_s: float = 0.10             # the default hold begins when the normal run's car is here
                                      # (m of arc length: 4 cm into the first curve)
-    hold_duration: float = 1.1       # (s), as in the melody task
     extra_time: float = 3.0          # a reproduction runs this long after the demonstrations' end
-    seed: int = 0
 
     def arc_times(self, track_length: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(s_k, t_k): the teacher's via arc lengths and their nominal arrival times."""
@@ -111,8 +109,40 @@ class RailwayConfig:
 
 
 # ---------------------------------------------------------------------------------------------
-# The scene: start pose, scenario, grasp and monitor.
+# The track in the WAM scene: directives, placement, start pose.
 # ---------------------------------------------------------------------------------------------
+
+def railway_directives():
+    """The directives of ``railway.dmd.yaml`` (for ``WamScenario.directives``)."""
+    return list(LoadModelDirectives(resolve_url(RAILWAY_SCENE_URL)).directives)
+
+
+def table_directives():
+    """The table's directives from ``wam_on_table.dmd.yaml`` (add_model + its world weld)."""
+    keep = []
+    for d in LoadModelDirectives(resolve_url(WAM_ON_TABLE_URL)).directives:
+        if d.add_model is not None and d.add_model.name == "table":
+            keep.append(d)
+        elif d.add_weld is not None and d.add_weld.child.startswith("table::"):
+            keep.append(d)
+    return keep
+
+
+@functools.lru_cache(maxsize=1)
+def track() -> RailwayTrack:
+    """:data:`~hsmm_drake.railway.DEFAULT_TRACK` placed as in ``railway.dmd.yaml`` on the table
+    of ``wam_on_table.dmd.yaml`` (read from the directives, via a small plant)."""
+    from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from ..models import make_parser
+
+    plant = MultibodyPlant(0.0)
+    ProcessModelDirectives(ModelDirectives(directives=table_directives() + railway_directives()),
+                           plant, make_parser(plant))
+    plant.Finalize()
+    return RailwayTrack.from_plant(plant)
+
 
 @functools.lru_cache(maxsize=4)
 def start_positions(s: float = 0.0) -> tuple[float, ...]:
@@ -152,79 +182,57 @@ def start_positions(s: float = 0.0) -> tuple[float, ...]:
     return tuple(float(x) for x in plant.GetPositions(context, plant.GetModelInstanceByName("wam")))
 
 
-def railway_scenario(perturbations=(), control_period: float = 0.002) -> WamScenario:
-    """The WAM on its table, the railway in front of it, the tip on the coupling at s = 0.
+def railway_scenario(config: RailwayConfig | None = None, perturbations=(),
+                     control_period: float = 0.002) -> WamScenario:
+    """The WAM on its table, the railway in front of it, the tip on the coupling at s = 0 and
+    holding it (the grasp); the camera looks down on the track from the front.
     ``control_period`` (s) is also the plant's step; the paper's control loop is 2 ms."""
+    config = config or RailwayConfig()
     return WamScenario(directives=railway_directives(), initial_positions=list(start_positions()),
                        end_effector_frame=GRASP_FRAME, perturbations=list(perturbations),
                        control_period=control_period,
-                       plant_config=MultibodyPlantConfig(time_step=control_period))
-
-
-def track() -> RailwayTrack:
-    """The track as placed in :func:`railway_scenario`."""
-    return default_railway()
-
-
-class RailwayRig:
-    """The grasp and the monitor of one diagram, as two hooks of ``build_wam_diagram``.
-
-    ``add_grasp`` (the ``add_to_plant`` hook) adds the grasp bushing between the tip and the
-    car's coupling (:func:`~hsmm_drake.systems.track_monitor.add_grasp`); ``monitors`` (the
-    ``add_monitors`` hook) adds the :class:`TrackMonitor`, which reads the plant's state and the
-    grasp, and a log of the train's joint state [s, lift, s_dot, lift_dot]. Use one rig per
-    diagram.
-    """
-
-    def __init__(self, config: RailwayConfig, control_period: float = 0.002, log_period: float = 0.01):
-        self.config, self.control_period, self.log_period = config, control_period, log_period
-        self.grasp: LinearBushingRollPitchYaw | None = None
-
-    def add_grasp(self, plant) -> None:
-        self.grasp = add_grasp(plant, hand=GRASP_FRAME, stiffness=self.config.grasp_stiffness,
-                               damping=self.config.grasp_damping)
-
-    def hooks(self) -> dict:
-        """The keyword arguments of ``build_wam_diagram`` that install the rig."""
-        return {"add_to_plant": self.add_grasp, "add_monitors": self.monitors}
-
-    def monitors(self, builder, plant) -> dict:
-        if self.grasp is None:
-            raise RuntimeError("RailwayRig.monitors needs the grasp: pass add_grasp as "
-                               "add_to_plant to the same build_wam_diagram call")
-        monitor = builder.AddNamedSystem("track_monitor", TrackMonitor(
-            plant, RailwayTrack.from_plant(plant), period=self.control_period, grasp=self.grasp))
-        builder.Connect(plant.get_state_output_port(), monitor.GetInputPort("plant_state"))
-        train = plant.GetModelInstanceByName(MODEL_NAME)
-        train_log = LogVectorOutput(plant.get_state_output_port(train), builder, self.log_period)
-        train_log.set_name("train_log")
-        return {"track": monitor, "train_log": train_log}
+                       plant_config=MultibodyPlantConfig(time_step=control_period),
+                       grasps=[GraspConfig(hand=GRASP_FRAME, object=f"{MODEL_NAME}::{COUPLING_FRAME}",
+                                           stiffness=config.grasp_stiffness, damping=config.grasp_damping)],
+                       camera_position=[1.05, -0.45, 1.55], camera_target=[0.06, 0.0, 0.78])
 
 
 # ---------------------------------------------------------------------------------------------
-# Demonstrations and learning.
+# The task.
 # ---------------------------------------------------------------------------------------------
 
-def teacher_path(config: RailwayConfig, railway: RailwayTrack | None = None) -> TeacherPath:
-    """The coupling path q(s) sampled every ``via_spacing`` of arc length (the first point, the
-    start, is where the hand already is), timed by :meth:`RailwayConfig.arc_times`."""
-    railway = railway or track()
-    s, t = config.arc_times(railway.length)
-    points = [railway.coupling_point(x).tolist() for x in s[1:]]
-    return TeacherPath(via_points=points, times=t[1:].tolist(), position_noise=config.position_noise,
-                       timing_noise=config.timing_noise, rest=config.rest)
+@dataclasses.dataclass
+class RailwayResult(RunResult):
+    """A railway reproduction: the train's progress and the track's verdict."""
+
+    train_times: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    train_s: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    """The car's arc length s (m) along the track."""
+    track: dict = dataclasses.field(default_factory=dict)
+    """:func:`track_result`: deviations, loads, derailment, arrival."""
+
+    def metrics(self) -> dict:
+        return super().metrics() | {"track": self.track}
+
+    def summary(self) -> str:
+        t = self.track
+        verdict = (f"DERAILED at t {t['derailment_time']:.2f} s, s {t['derailment_s']:.3f} m" if t["derailed"]
+                   else "on track")
+        return (f"{super().summary()}: {verdict}; max lateral deviation "
+                f"{1000 * t['max_lateral_deviation']:.0f} mm, load {t['max_lateral_load']:.2f} N")
+
+    def time_at_arc_length(self, s: float) -> float | None:
+        """When the car first reached arc length s (None if it never did)."""
+        i = np.flatnonzero(self.train_s >= s)
+        return None if len(i) == 0 else float(self.train_times[i[0]])
 
 
-def record_demonstrations(config: RailwayConfig):
-    """Kinesthetic demonstrations with the train in the hand: (list of (N_m, 3), period)."""
-    scenario = railway_scenario()
-    rig = RailwayRig(config, scenario.control_period)
-    teacher = KinestheticTeacher(teacher_path(config), seed=config.seed)
-    return teacher.record(scenario, config.n_demos, add_to_plant=rig.add_grasp)
+def time_at_arc_length(result: RailwayResult, s: float) -> float | None:
+    return result.time_at_arc_length(s)
 
 
-def learn(config: RailwayConfig, raw_demos=None, control_period=None) -> Skill:
-    """HSMM (K = 8) and stable linear systems fitted as in the paper: b_i free, eps = 1e-3.
+class RailwayTask(RobotTask):
+    """The railway: HSMM (K = 8) and stable linear systems fitted as in the paper: b_i free, eps = 1e-3.
 
     Chosen by measurement on the normal (unperturbed) reproductions from the same two
     demonstrations, before looking at the perturbed ones: the railway is a path task, so the
@@ -247,53 +255,85 @@ def learn(config: RailwayConfig, raw_demos=None, control_period=None) -> Skill:
     pace with twice the deviation; b_i free with the smallest margin follows the demonstrations
     best and is the paper's own fit.
     """
-    if raw_demos is None:
-        raw_demos, control_period = record_demonstrations(config)
-    skill = learn_skill(raw_demos, control_period, config.n_states, config.downsample, reg=config.reg,
-                        eps=config.eps, attractors=config.attractors)
-    skill.raw_demos = raw_demos
-    return skill
+    name: ClassVar[str] = "railway"
+    config_type: ClassVar[type] = RailwayConfig
+    weightings: ClassVar[tuple[str, ...]] = ("gmm", "thsmm")
 
+    def scenario(self, perturbations=()) -> WamScenario:
+        return railway_scenario(self.config, perturbations)
 
-# ---------------------------------------------------------------------------------------------
-# Reproduction.
-# ---------------------------------------------------------------------------------------------
+    def teacher_path(self) -> TeacherPath:
+        """The coupling path q(s) sampled every ``via_spacing`` of arc length (the first point,
+        the start, is where the hand already is), timed by :meth:`RailwayConfig.arc_times`."""
+        c = self.config
+        railway = track()
+        s, t = c.arc_times(railway.length)
+        points = [railway.coupling_point(x).tolist() for x in s[1:]]
+        return TeacherPath(via_points=points, times=t[1:].tolist(), position_noise=c.position_noise,
+                           timing_noise=c.timing_noise, rest=c.rest)
 
-def build_railway_diagram(skill: Skill, config: RailwayConfig, weighting: str, perturbations=(),
-                          meshcat=None, control_period: float = 0.002):
-    w1, w2 = WEIGHTINGS[weighting]
-    scenario = railway_scenario(perturbations, control_period)
-    rig = RailwayRig(config, scenario.control_period)
-    return build_wam_diagram(scenario, weighter=weighter_for(skill, w1, w2),
-                             bank=LinearSystemBank.from_systems(skill.systems), meshcat=meshcat,
-                             **rig.hooks())
+    @property
+    def run_duration(self) -> float:
+        return self.config.run_duration
 
+    def add_monitors(self, builder, station, log_period: float = 0.01) -> dict:
+        """The :class:`TrackMonitor` (it reads the plant's state and the grasp) and a log of the
+        train's joint state [s, lift, s_dot, lift_dot]."""
+        plant = plant_of(station)
+        (grasp,) = grasps_of(plant)
+        period = plant.time_step() or 0.002
+        monitor = builder.AddNamedSystem("track_monitor", TrackMonitor(
+            plant, RailwayTrack.from_plant(plant), period=period, grasp=grasp))
+        builder.Connect(station.GetOutputPort("plant_state"), monitor.GetInputPort("plant_state"))
+        train_log = LogVectorOutput(station.GetOutputPort(f"{MODEL_NAME}.state"), builder, log_period)
+        train_log.set_name("train_log")
+        return {"track": monitor, "train_log": train_log}
 
-def run_railway(skill: Skill, config: RailwayConfig, weighting: str, hold_start=None,
-                hold_duration=None, meshcat=None, duration: float | None = None) -> dict:
-    """One reproduction with the train in the hand; returns the logs and the track's verdict."""
-    perturbations = [] if hold_start is None else [hold(hold_start, hold_duration)]
-    built = build_railway_diagram(skill, config, weighting, perturbations, meshcat)
-    if meshcat is not None:
-        add_derailment_marker(meshcat)
-    simulator = built.simulate(config.run_duration if duration is None else duration)
-    context = simulator.get_context()
-    monitor = built.monitors["track"]
-    log = built.position_log.FindLog(context)
-    weights = built.weights_log.FindLog(context)
-    train = built.monitors["train_log"].FindLog(context)
-    derailment = monitor.derailment(context)
-    s_log = train.data()[0]
-    arrived = np.flatnonzero(s_log >= monitor.track.length - 0.01)
-    result = {"weighting": weighting, "hold": None if hold_start is None else [hold_start, hold_duration],
-              "times": log.sample_times(), "positions": log.data().T, "weight_times": weights.sample_times(),
-              "weights": weights.data().T, "train_times": train.sample_times(), "train_s": train.data()[0].copy(),
-              "track": track_result(monitor, context, float(s_log[-1]),
-                                    float(train.sample_times()[arrived[0]]) if len(arrived) else None),
-              "meshcat": meshcat}
-    if meshcat is not None and derailment is not None:
-        show_derailment(built, derailment)
-    return result
+    def make_result(self, common, run, context) -> RailwayResult:
+        monitor = run.monitors["track"]
+        train = run.monitors["train_log"].FindLog(context)
+        s_log = train.data()[0].copy()
+        arrived = np.flatnonzero(s_log >= monitor.track.length - 0.01)
+        return RailwayResult(**common, train_times=train.sample_times().copy(), train_s=s_log,
+                             track=track_result(monitor, context, float(s_log[-1]),
+                                                float(train.sample_times()[arrived[0]]) if len(arrived) else None))
+
+    def after_run(self, run, result, context) -> None:
+        derailment = run.monitors["track"].derailment(context)
+        if derailment is not None:
+            add_derailment_marker(run.meshcat)
+            show_derailment(run, derailment)
+
+    def default_hold(self, normal: RailwayResult) -> tuple[float, float]:
+        start = normal.time_at_arc_length(self.config.hold_s)
+        if start is None:
+            raise ValueError(f"the normal {normal.label} run never reached s = {self.config.hold_s} m")
+        return start, self.config.hold_duration
+
+    def hold_jobs(self, normal: dict, n_runs: int, seed: int, s_range=None,
+                  duration_range=(1.0, 1.2)) -> list[HoldJob]:
+        """Holds that begin when the normal run's car passes an arc length drawn from ``s_range``
+        (default the first curve) and last ``duration_range`` seconds, the same for each weighting."""
+        s_range = FIRST_CURVE if s_range is None else s_range
+        rng = np.random.default_rng(seed)
+        jobs = []
+        for i in range(n_runs):
+            s, duration = float(rng.uniform(*s_range)), float(rng.uniform(*duration_range))
+            for w, result in normal.items():
+                start = result.time_at_arc_length(s)
+                if start is None:
+                    raise ValueError(f"the normal {w} run never reached s = {s:.3f} m")
+                jobs.append(HoldJob(w, start, duration, i, {"hold_s": s}))
+        return jobs
+
+    def scan_jobs(self, normal: dict, n_onsets: int) -> list[HoldJob]:
+        """Holds of the default duration at ``n_onsets`` onsets spread along the whole track."""
+        jobs = []
+        for i, s in enumerate(np.linspace(0.0, track().length - 0.1, n_onsets)):
+            for w, result in normal.items():
+                jobs.append(HoldJob(w, result.time_at_arc_length(float(s)), self.config.hold_duration, i,
+                                    {"hold_s": float(s)}))
+        return jobs
 
 
 def track_result(monitor: TrackMonitor, context, final_s: float, arrival_time: float | None = None) -> dict:
@@ -311,10 +351,8 @@ def track_result(monitor: TrackMonitor, context, final_s: float, arrival_time: f
             "completed": bool(final_s > monitor.track.length - 0.02), "arrival_time": arrival_time}
 
 
-def time_at_arc_length(result: dict, s: float) -> float | None:
-    """When the run's car first reached arc length s (None if it never did)."""
-    i = np.flatnonzero(result["train_s"] >= s)
-    return None if len(i) == 0 else float(result["train_times"][i[0]])
+FIRST_CURVE = (float(DEFAULT_TRACK.piece_starts[1]), float(DEFAULT_TRACK.piece_starts[2]))
+"""Arc lengths (m) of the first curve, the approach to the bridge: 0.06 ... 0.296."""
 
 
 # ---- Meshcat ---------------------------------------------------------------------------------
@@ -328,53 +366,13 @@ def add_derailment_marker(meshcat) -> None:
     meshcat.SetProperty(MARKER, "visible", False)
 
 
-def show_derailment(built, derailment) -> None:
+def show_derailment(run, derailment) -> None:
     """Puts the marker 3 cm above the derailment point and makes it appear in the published
     recording at the derailment time (the recording is re-published)."""
     t, _, point = derailment
-    built.meshcat.SetTransform(MARKER, RigidTransform(np.asarray(point) + [0.0, 0.0, 0.03]))
-    animation = built.visualizer.get_mutable_recording()
+    run.meshcat.SetTransform(MARKER, RigidTransform(np.asarray(point) + [0.0, 0.0, 0.03]))
+    visualizer = visualizer_of(run.station)
+    animation = visualizer.get_mutable_recording()
     animation.SetProperty(0, MARKER, "visible", False)
     animation.SetProperty(animation.frame(t), MARKER, "visible", True)
-    built.visualizer.PublishRecording()
-
-
-# ---- sweep -----------------------------------------------------------------------------------
-
-def summary_line(job: dict, track_res: dict) -> str:
-    hold = f"hold {job['hold_start']:.2f}+{job['hold_duration']:.2f} s"
-    if track_res["derailed"]:
-        verdict = f"DERAILED at t {track_res['derailment_time']:.2f} s, s {track_res['derailment_s']:.3f} m"
-    else:
-        verdict = "on track"
-    return (f"{job['weighting']:5s} {hold}: {verdict}; max lateral deviation "
-            f"{1000 * track_res['max_lateral_deviation']:.0f} mm, load {track_res['max_lateral_load']:.2f} N")
-
-
-def sweep_worker(job: dict) -> dict:
-    """A sweep run in a worker process: loads the model file, runs, returns plain data."""
-    skill = Skill.load(job["model"])
-    config = RailwayConfig(**job.get("config", {}))
-    result = run_railway(skill, config, job["weighting"], job["hold_start"], job["hold_duration"])
-    return {**job, "track": result["track"], "summary": summary_line(job, result["track"])}
-
-
-FIRST_CURVE = (float(DEFAULT_TRACK.piece_starts[1]), float(DEFAULT_TRACK.piece_starts[2]))
-"""Arc lengths (m) of the first curve, the approach to the bridge: 0.06 ... 0.296."""
-
-
-def sweep_jobs(model_path: Path, normal_runs: dict, n_runs: int, seed: int, s_range=FIRST_CURVE,
-               duration_range=(1.0, 1.2), config_overrides=None) -> list:
-    """Holds that begin when the normal run's car passes an arc length drawn from ``s_range``
-    and last ``duration_range`` seconds, for each weighting (the same holds for both)."""
-    rng = np.random.default_rng(seed)
-    jobs = []
-    for run in range(n_runs):
-        s, duration = float(rng.uniform(*s_range)), float(rng.uniform(*duration_range))
-        for weighting in ("thsmm", "gmm"):
-            start = time_at_arc_length(normal_runs[weighting], s)
-            if start is None:
-                raise ValueError(f"the normal {weighting} run never reached s = {s:.3f} m")
-            jobs.append({"model": str(model_path), "weighting": weighting, "run": run, "hold_s": s,
-                         "hold_start": start, "hold_duration": duration, "config": config_overrides or {}})
-    return jobs
+    visualizer.PublishRecording()

@@ -135,7 +135,6 @@ class CartesianCompliantController(LeafSystem):
         if not control_period > 0:
             raise ValueError(f"control_period must be positive, got {control_period}")
         self._plant = controller_plant
-        self._plant_context = controller_plant.CreateDefaultContext()
         self._frame = (end_effector_frame if isinstance(end_effector_frame, Frame)
                        else find_frame(controller_plant, end_effector_frame))
         self._world = controller_plant.world_frame()
@@ -159,10 +158,17 @@ class CartesianCompliantController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
 
         state_ticket = {self.input_port_ticket(self._state_port.get_index())}
+        # The controller plant's context lives in this system's context (one per simulation,
+        # cloned with it), as Drake's own controllers keep theirs, not on the system object.
+        self._plant_context = self.DeclareCacheEntry(
+            "plant_context", ValueProducer(
+                allocate=AbstractValue.Make(controller_plant.CreateDefaultContext()).Clone,
+                calc=self._calc_plant_context),
+            prerequisites_of_calc=state_ticket)
         self._kinematics = self.DeclareCacheEntry(
             "kinematics", ValueProducer(allocate=AbstractValue.Make(_Kinematics()).Clone,
                                         calc=self._calc_kinematics),
-            prerequisites_of_calc=state_ticket)
+            prerequisites_of_calc={self._plant_context.ticket()})
         self._torque_port = self.DeclareStateOutputPort("torque", self._torque_state)
         self._position_port = self.DeclareVectorOutputPort(
             "measured_position", 3, self._calc_measured_position,
@@ -235,6 +241,11 @@ class CartesianCompliantController(LeafSystem):
         return self._config
 
     @property
+    def plant(self) -> MultibodyPlant:
+        """The controller's own arm-only plant."""
+        return self._plant
+
+    @property
     def control_period(self) -> float:
         return self._h
 
@@ -244,12 +255,16 @@ class CartesianCompliantController(LeafSystem):
 
     # ------------------------------------------------------------ callbacks
 
+    def _calc_plant_context(self, context, abstract_value) -> None:
+        """The controller plant's context at the measured arm state (updated in place)."""
+        self._plant.SetPositionsAndVelocities(abstract_value.get_mutable_value(),
+                                              self._state_port.Eval(context))
+
     def _calc_kinematics(self, context, abstract_value) -> None:
         """All the state-only quantities, computed once per state on the private context."""
         x = self._state_port.Eval(context)
         n = self._n
-        plant, pc = self._plant, self._plant_context
-        plant.SetPositionsAndVelocities(pc, x)
+        plant, pc = self._plant, self._plant_context.Eval(context)
         kin = _Kinematics()
         kin.q, kin.v = x[:n], x[n:]
         X_WE = self._frame.CalcPoseInWorld(pc)

@@ -12,19 +12,18 @@ that pulls the end-effector point E along a reference path and grips the tool's 
 where p_ref is a C2 cubic spline from the start position through the via points of a
 :class:`TeacherPath` (at rest at both ends), e_R = vee(skew(R_0 R^T)) keeps the orientation
 R_0 the tool had at the start. Each demonstration varies the via points and the segment
-durations randomly, as two human demonstrations differ. A logger records p_E at the control
-rate; :meth:`KinestheticTeacher.record` returns the demonstrations in the format the learning
-takes: a list of (N_m, 3) arrays and the sample period.
+durations randomly, as two human demonstrations differ. This module holds the path (data), the
+reference and the hand (a LeafSystem); :class:`hsmm_drake.scenes.teacher.KinestheticTeacher`
+runs the demonstrations on the WAM station and returns them as the learning takes them.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import Frame
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import AbstractParameterIndex, LeafSystem, ValueProducer
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -184,69 +183,3 @@ class GuidingHand(LeafSystem):
         applied.p_BoBq_B = self._p_BE
         applied.F_Bq_W = SpatialForce(wrench[:3], wrench[3:])
         output.set_value([applied])
-
-
-class KinestheticTeacher:
-    """Records demonstrations of a :class:`TeacherPath` on the simulated WAM.
-
-    Args:
-        path: via points and timing of the task.
-        stiffness, damping, rotational_stiffness, rotational_damping: the hand's gains.
-        seed: seed of the variation between demonstrations.
-
-    After :meth:`record`: ``references_`` (the hand's reference at the logged times, one
-    (N_m, 3) array per demonstration), ``via_points_`` and ``via_times_`` (as varied).
-    """
-
-    def __init__(self, path: TeacherPath, stiffness: float = 2000.0, damping: float = 60.0,
-                 rotational_stiffness: float = 3.0, rotational_damping: float = 0.1,
-                 seed: int | None = 0):
-        path.validate()
-        self.path = path
-        self.hand_gains = dict(stiffness=stiffness, damping=damping,
-                               rotational_stiffness=rotational_stiffness,
-                               rotational_damping=rotational_damping)
-        self.seed = seed
-
-    def sample_path(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """One demonstration's (times (P,), via points (P, 3)): displaced and re-timed."""
-        p = self.path
-        points = np.asarray(p.via_points, float)
-        points = points + p.position_noise * rng.standard_normal(points.shape)
-        durations = np.diff(np.r_[0.0, p.times])
-        scale = 1.0 + p.timing_noise * np.clip(rng.standard_normal(len(durations)), -3, 3)
-        return np.cumsum(durations * scale), points
-
-    def record(self, scenario, n_demos: int = 2, extra_force_sources=None,
-               add_to_plant=None) -> tuple[list[np.ndarray], float]:
-        """Runs ``n_demos`` demonstrations in the scene of ``scenario`` (a ``WamScenario``;
-        its perturbations are ignored). Returns (list of (N_m, 3) arrays, sample period).
-        ``extra_force_sources`` and ``add_to_plant`` are passed to ``build_wam_diagram`` (e.g.
-        a grasp holding an object the teacher moves with the arm)."""
-        from hsmm_drake.scenes.wam import build_wam_diagram  # scenes build on systems: late
-
-        if n_demos < 1:
-            raise ValueError(f"n_demos must be >= 1, got {n_demos}")
-        scenario = replace(scenario, perturbations=[])
-        built = build_wam_diagram(scenario, hand=lambda plant: GuidingHand(
-            plant, scenario.end_effector_frame, **self.hand_gains),
-            extra_force_sources=extra_force_sources, add_to_plant=add_to_plant)
-        hand, plant = built.hand, built.plant
-        frame = find_frame(plant, scenario.end_effector_frame)
-        rng = np.random.default_rng(self.seed)
-        demos, self.references_, self.via_points_, self.via_times_ = [], [], [], []
-        for _ in range(n_demos):
-            times, points = self.sample_path(rng)
-            simulator = Simulator(built.diagram)
-            context = simulator.get_mutable_context()
-            start = frame.CalcPoseInWorld(plant.GetMyContextFromRoot(context)).translation()
-            reference = Reference(np.r_[0.0, times], np.vstack([start, points]))
-            hand.set_reference(hand.GetMyMutableContextFromRoot(context), reference)
-            simulator.Initialize()
-            simulator.AdvanceTo(times[-1] + self.path.rest)
-            log = built.position_log.FindLog(context)
-            demos.append(log.data().T.copy())
-            self.references_.append(reference.positions(log.sample_times()))
-            self.via_points_.append(points)
-            self.via_times_.append(times)
-        return demos, scenario.control_period

@@ -100,7 +100,7 @@ def add_grasp(plant: MultibodyPlant, hand: str = DEFAULT_HAND,
         raise ValueError(f"damping must be non-negative, got {damping}")
     if plant.is_finalized():
         raise ValueError("plant: add the grasp before the plant is finalized "
-                         "(build_wam_diagram's add_to_plant hook)")
+                         "(a GraspConfig of the WamScenario does it)")
     hand_frame = _frame(plant, hand, "hand")
     car_frame = _frame(plant, car, "car")
     if hand_frame.body().index() == car_frame.body().index():

@@ -23,18 +23,15 @@ from pathlib import Path
 from _breakdown import instrument, print_breakdown, report_reproductions
 from _breakdown import time_reproduction as timed
 
-from hsmm_drake.scenes.melody import (MelodyConfig, add_button_monitor, learn, melody_scenario, run_melody,
-                                      sweep_jobs, sweep_worker, white_release_time)
-from hsmm_drake.scenes.robot_task import WEIGHTINGS, run_parallel, weighter_for
+from hsmm_drake.scenes import robot_task
+from hsmm_drake.scenes.melody import MelodyTask
 from hsmm_drake.skill import Skill
-from hsmm_drake.scenes.wam import build_wam_diagram
-from hsmm_drake.systems.bank import LinearSystemBank
+
+TASK = MelodyTask()
 
 
 def build(skill, weighting="thsmm"):
-    w1, w2 = WEIGHTINGS[weighting]
-    return build_wam_diagram(melody_scenario(), weighter=weighter_for(skill, w1, w2),
-                             bank=LinearSystemBank.from_systems(skill.systems), add_monitors=add_button_monitor)
+    return robot_task.build_run(TASK, skill, weighting)
 
 
 def time_reproduction(skill, duration):
@@ -51,12 +48,11 @@ def main(argv=None):
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", category=RuntimeWarning, module="hsmm_drake.learning")
-    config = MelodyConfig()
-    duration = config.task_duration + 4.0                  # as run_melody
+    duration = TASK.run_duration
     tmp = tempfile.TemporaryDirectory()
     if args.model is None:
         t0 = time.perf_counter()
-        skill = learn(config)
+        skill = robot_task.learn(TASK)
         model = skill.save(Path(tmp.name) / "melody_model.npz")
         print(f"learned in {time.perf_counter() - t0:.1f} s")
     else:
@@ -78,14 +74,10 @@ def main(argv=None):
         print_breakdown(rows, wall, duration)
         out["breakdown"] = {"wall_s": wall, "rows": rows}
 
-    release = {}
-    for w in ("thsmm", "gmm"):
-        release[w] = white_release_time(run_melody(skill, config, w)["timing"])
-        if release[w] is None:
-            raise SystemExit(f"the {w} reproduction never released the white button")
-    jobs = sweep_jobs(model, release, args.runs, seed=0)
+    normal = {w: robot_task.run(TASK, skill, w) for w in TASK.weightings}
+    jobs = TASK.hold_jobs(normal, args.runs, seed=0)
     t0 = time.perf_counter()
-    run_parallel(sweep_worker, jobs, args.processes, label="melody")
+    robot_task.sweep(TASK, model, jobs, args.processes)
     sweep_s = time.perf_counter() - t0
     print(f"sweep: {len(jobs)} runs ({args.runs} holds x 2 weightings) in {sweep_s:.1f} s (target <= 300)")
     out.update(sweep_seconds=sweep_s, sweep_runs=len(jobs))

@@ -23,15 +23,16 @@ from pathlib import Path
 from _breakdown import instrument, print_breakdown, report_reproductions
 from _breakdown import time_reproduction as timed
 
-from hsmm_drake.scenes.railway_task import (RailwayConfig, build_railway_diagram, learn, run_railway,
-                                            sweep_jobs, sweep_worker)
-from hsmm_drake.scenes.robot_task import run_parallel
+from hsmm_drake.scenes import robot_task
+from hsmm_drake.scenes.railway_task import RailwayTask
 from hsmm_drake.skill import Skill
+
+TASK = RailwayTask()
 
 
 def time_reproduction(skill, config, weighting="gmm", control_period=0.002):
-    times, built, simulator = timed(lambda: build_railway_diagram(skill, config, weighting,
-                                                                  control_period=control_period),
+    times, built, simulator = timed(lambda: robot_task.build_run(TASK, skill, weighting,
+                                                                 control_period=control_period),
                                     config.run_duration)
     assert built.monitors["track"].derailment(simulator.get_context()) is None
     return times
@@ -49,11 +50,11 @@ def main(argv=None):
                         help="plant and control step (s) of the timed reproductions; the paper's is 0.002")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", category=RuntimeWarning, module="hsmm_drake.learning")
-    config = RailwayConfig()
+    config = TASK.config
     tmp = tempfile.TemporaryDirectory()
     if args.model is None:
         t0 = time.perf_counter()
-        skill = learn(config)
+        skill = robot_task.learn(TASK)
         model = skill.save(Path(tmp.name) / "railway_model.npz")
         print(f"learned in {time.perf_counter() - t0:.1f} s")
     else:
@@ -68,7 +69,7 @@ def main(argv=None):
 
     if args.breakdown:
         with instrument() as breakdown:
-            built = build_railway_diagram(skill, config, "gmm")
+            built = robot_task.build_run(TASK, skill, "gmm")
             t0 = time.perf_counter()
             built.simulate(config.run_duration)
             wall = time.perf_counter() - t0
@@ -76,12 +77,12 @@ def main(argv=None):
         print_breakdown(rows, wall, config.run_duration)
         out["breakdown"] = {"wall_s": wall, "rows": rows}
 
-    normal = {w: run_railway(skill, config, w) for w in ("thsmm", "gmm")}
-    jobs = sweep_jobs(model, normal, args.runs, seed=0)
+    normal = {w: robot_task.run(TASK, skill, w) for w in TASK.weightings}
+    jobs = TASK.hold_jobs(normal, args.runs, seed=0)
     t0 = time.perf_counter()
-    sweep = run_parallel(sweep_worker, jobs, args.processes, label="railway")
+    sweep = robot_task.sweep(TASK, model, jobs, args.processes)
     sweep_s = time.perf_counter() - t0
-    derailed = {w: sum(r["track"]["derailed"] for r in sweep if r["weighting"] == w) for w in ("gmm", "thsmm")}
+    derailed = {w: sum(r.metrics["track"]["derailed"] for r in sweep if r.job.weighting == w) for w in ("gmm", "thsmm")}
     print(f"sweep: {len(jobs)} runs ({args.runs} holds x 2 weightings) in {sweep_s:.1f} s (target <= 300); "
           f"derailed: gmm {derailed['gmm']}/{args.runs}, thsmm {derailed['thsmm']}/{args.runs}")
     out.update(sweep_seconds=sweep_s, sweep_runs=len(jobs), sweep_derailed=derailed)

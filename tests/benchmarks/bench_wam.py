@@ -33,8 +33,8 @@ from hsmm_drake.models import make_parser
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # tests/ for helpers.py
 from helpers import PointAttractor  # noqa: E402
-from hsmm_drake.scenes.wam import (WamScenario, build_wam_diagram, make_controller_plant,
-                                   scene_directives)
+from hsmm_drake.scenes.station import (WamScenario, make_controller_plant, make_wam_station,  # noqa: E402
+                                       scene_directives, visualizer_of)
 
 START = np.array([0.1242, 0.0, 1.2045])
 TARGET = START + np.array([0.10, 0.25, -0.20])
@@ -58,12 +58,25 @@ def time_runs(diagram, duration, repeats, before=None, after=None):
     return float(np.median(walls)), walls, simulator
 
 
+def build_reach(scenario, meshcat=None):
+    """The station with a point attractor on its tip; returns (diagram, station, state log, tip log)."""
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_wam_station(scenario, meshcat))
+    field = builder.AddSystem(PointAttractor(TARGET))
+    builder.Connect(station.GetOutputPort("wam.tip_position"), field.get_input_port())
+    builder.Connect(field.get_output_port(), station.GetInputPort("velocity_command"))
+    state_log = LogVectorOutput(station.GetOutputPort("wam.state"), builder, scenario.control_period)
+    tip_log = LogVectorOutput(station.GetOutputPort("wam.tip_position"), builder, scenario.control_period)
+    return builder.Build(), station, state_log, tip_log
+
+
 def recorded_joint_path(scenario, duration):
-    built = build_wam_diagram(scenario, velocity_field=lambda: PointAttractor(TARGET),
-                              log_details=True)
-    simulator = built.simulate(duration)
-    log = built.state_log.FindLog(simulator.get_context())
-    return log.sample_times(), log.data(), built.end_effector_positions(simulator)
+    diagram, _, state_log, tip_log = build_reach(scenario)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    log = state_log.FindLog(simulator.get_context())
+    return log.sample_times(), log.data(), tip_log.FindLog(simulator.get_context()).data().T
 
 
 def build_idc_diagram(scenario, times, states):
@@ -99,8 +112,8 @@ def main():
     scenario = WamScenario()
     rows = []
 
-    compliant = build_wam_diagram(scenario, velocity_field=lambda: PointAttractor(TARGET))
-    wall, walls, _ = time_runs(compliant.diagram, T, repeats)
+    compliant, _, _, _ = build_reach(scenario)
+    wall, walls, _ = time_runs(compliant, T, repeats)
     steps = T / scenario.control_period
     rows.append(dict(case="compliant", wall_s=wall, rtf=T / wall, us_per_step=1e6 * wall / steps,
                      walls=walls))
@@ -115,15 +128,14 @@ def main():
                      walls=walls, max_joint_tracking_error_rad=joint_error))
 
     meshcat = Meshcat()
-    recorded = build_wam_diagram(scenario, velocity_field=lambda: PointAttractor(TARGET),
-                                 meshcat=meshcat)
-    visualizer = recorded.visualizer
+    recorded, station, _, _ = build_reach(scenario, meshcat)
+    visualizer = visualizer_of(station)
 
     def publish():
         visualizer.StopRecording()
         visualizer.PublishRecording()
 
-    wall, walls, _ = time_runs(recorded.diagram, T, repeats,
+    wall, walls, _ = time_runs(recorded, T, repeats,
                                before=visualizer.StartRecording, after=publish)
     html_bytes = len(meshcat.StaticHtml().encode())
     rows.append(dict(case="meshcat", wall_s=wall, rtf=T / wall, us_per_step=1e6 * wall / steps,

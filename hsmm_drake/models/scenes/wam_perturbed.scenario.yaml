@@ -1,4 +1,4 @@
-# A WamScenario (hsmm_drake.scenes.wam.load_wam_scenario): the WAM on its table in the ready
+# A WamScenario (hsmm_drake.scenes.station.load_wam_scenario): the WAM on its table in the ready
 # pose, held by a person for 1.1 s and pushed once. Keys left out keep their defaults.
 plant_config:
   time_step: 0.002

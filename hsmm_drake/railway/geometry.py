@@ -1,13 +1,14 @@
-"""The model railway of section IV: one track definition, its URDF and its centreline.
+"""The model railway of section IV: the track as data and its centreline.
 
 The second WAM task of the paper is to guide a model train along its track and over a bridge;
 when the arm cuts a corner the train leaves the rails. This module holds the track as data
 (:class:`TrackSpec`: a plan view made of straight pieces and circular arcs, plus a bridge
-profile along one straight piece), writes the Drake URDF of the track and train from it
-(:func:`track_urdf`, :func:`write_track_urdf`) and evaluates the same centreline in Python
-(:class:`RailwayTrack`), so the monitor and the experiments measure deviations against exactly
-the curve the simulated train runs on. ``models/railway/track.urdf`` is generated from
-:data:`DEFAULT_TRACK`; regenerate it with ``python -m hsmm_drake.railway``.
+profile along one straight piece) and evaluates its centreline in Python (:class:`RailwayTrack`);
+:mod:`hsmm_drake.railway.urdf` writes the Drake URDF of the track and train from the same
+spec, so the monitor and the experiments measure deviations against exactly the curve the
+simulated train runs on. ``hsmm_drake/models/railway/track.urdf`` is generated from
+:data:`DEFAULT_TRACK`; regenerate it with ``python -m hsmm_drake.railway``. Placing the track
+in the WAM scene (its directives) is :mod:`hsmm_drake.scenes.railway_task`'s.
 
 Physical model (and why)
 ------------------------
@@ -44,25 +45,23 @@ heading, z up; the centreline runs on the rail tops, ``rail_height`` = 10 mm abo
 A U-shaped open layout (total 0.951 m): 0.06 m straight, a 90 deg left curve of radius 0.15 m,
 a 0.36 m straight carrying the bridge (0.13 m ramp up, 0.06 m deck 35 mm high, 0.13 m ramp
 down, grade 15.1 deg), a second 90 deg left curve of radius 0.15 m and a 0.06 m straight.
-``models/scenes/railway.dmd.yaml`` welds T to the table at (-0.03, -0.33, 0.75) (world, no
+``hsmm_drake/models/scenes/railway.dmd.yaml`` welds T to the table at (-0.03, -0.33, 0.75) (world, no
 rotation): the layout spans x in [-0.03, 0.18], y in [-0.33, 0.33], the bridge crosses y = 0 at
 x = 0.18 and the coupling point the hand holds runs at z = 0.81 ... 0.845 m.
 """
 
 from __future__ import annotations
 
-import argparse
 import bisect
 import functools
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Sequence, Union
 
 import numpy as np
 from pydrake.math import RigidTransform
 
-from hsmm_drake.models import PACKAGE_NAME, models_dir
+from hsmm_drake.models import PACKAGE_NAME
 
 TRACK_URL = f"package://{PACKAGE_NAME}/railway/track.urdf"
 """The generated track + train URDF (model name ``railway``)."""
@@ -435,262 +434,3 @@ class RailwayTrack:
         s = np.linspace(0.0, self.length, num)
         f = self.coupling_point if coupling else self.position
         return s, np.array([f(si) for si in s])
-
-
-@functools.lru_cache(maxsize=1)
-def default_railway() -> RailwayTrack:
-    """:data:`DEFAULT_TRACK` placed as in ``railway.dmd.yaml`` on the table of
-    ``wam_on_table.dmd.yaml`` (read from the directives, via a small plant)."""
-    from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from hsmm_drake.models import make_parser
-
-    plant = MultibodyPlant(0.0)
-    ProcessModelDirectives(ModelDirectives(directives=table_directives() + railway_directives()),
-                           plant, make_parser(plant))
-    plant.Finalize()
-    return RailwayTrack.from_plant(plant)
-
-
-def railway_directives():
-    """The directives of ``railway.dmd.yaml`` (for ``WamScenario.directives``)."""
-    from pydrake.multibody.parsing import LoadModelDirectives
-
-    from hsmm_drake.models import resolve_url
-
-    return list(LoadModelDirectives(resolve_url(RAILWAY_SCENE_URL)).directives)
-
-
-def table_directives():
-    """The table's directives from ``wam_on_table.dmd.yaml`` (add_model + its world weld)."""
-    from pydrake.multibody.parsing import LoadModelDirectives
-
-    from hsmm_drake.models import WAM_ON_TABLE_URL, resolve_url
-
-    keep = []
-    for d in LoadModelDirectives(resolve_url(WAM_ON_TABLE_URL)).directives:
-        if d.add_model is not None and d.add_model.name == "table":
-            keep.append(d)
-        elif d.add_weld is not None and d.add_weld.child.startswith("table::"):
-            keep.append(d)
-    return keep
-
-
-# --------------------------------------------------------------------------------------------
-# The URDF.
-# --------------------------------------------------------------------------------------------
-
-def _f(x: float) -> str:
-    text = f"{float(x):.10g}"
-    return "0" if text == "-0" else text
-
-
-def _vec(v) -> str:
-    return " ".join(_f(x) for x in v)
-
-
-def _box(name: str, centre, rpy, size, material: str | None, kind: str = "visual",
-         extra: str = "") -> str:
-    mat = f'<material name="{material}"/>' if material else ""
-    return (f'    <{kind} name="{name}"><origin xyz="{_vec(centre)}" rpy="{_vec(rpy)}"/>'
-            f'<geometry><box size="{_vec(size)}"/></geometry>{mat}{extra}</{kind}>\n')
-
-
-def _strip(p0, p1, width, thickness, top_offset=0.0):
-    """Centre, rpy and size of a box whose top face joins p0 -> p1 (track frame, a little
-    below by ``top_offset``)."""
-    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
-    d = p1 - p0
-    length = float(np.linalg.norm(d))
-    yaw = math.atan2(d[1], d[0])
-    pitch = -math.atan2(d[2], math.hypot(d[0], d[1]))
-    t = d / length
-    n = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-    up = np.cross(t, n)
-    centre = 0.5 * (p0 + p1) - (top_offset + 0.5 * thickness) * up
-    return centre, (0.0, pitch, yaw), (length, width, thickness)
-
-
-def _breakpoints(spec: TrackSpec) -> list[float]:
-    """Arc lengths splitting the track into pieces that are straight in 3-D (arcs chorded)."""
-    points = {0.0, spec.length}
-    for i, piece in enumerate(spec.pieces):
-        s0 = spec.piece_starts[i]
-        points.add(s0)
-        if isinstance(piece, CircularArc):
-            n = max(1, math.ceil(abs(piece.angle) / spec.arc_chord_angle))
-            points.update(s0 + piece.length * k / n for k in range(1, n))
-    points.update(spec.bridge.knots()[:, 0])
-    return sorted(points)
-
-
-SLEEPER_THICKNESS = 0.004
-RAIL_WIDTH = 0.003
-DECK_THICKNESS = 0.008
-COLLISION_THICKNESS = 0.01
-
-
-def track_urdf(spec: TrackSpec = DEFAULT_TRACK) -> str:
-    """The URDF text of the track (link ``track``, visuals + bridge collision surfaces) and the
-    train (``guide`` on the curvilinear ``track_joint``, ``car`` on the prismatic
-    ``car_lift``, frame ``coupling`` on the car's roof)."""
-    car, b = spec.car, spec.bridge
-    rail_profile = spec.rail_height - SLEEPER_THICKNESS
-    out = ['<?xml version="1.0"?>\n',
-           "<!--\n  GENERATED by hsmm_drake.railway (python -m hsmm_drake.railway) from its\n"
-           "  TrackSpec: do not edit by hand. Track frame: origin on the table surface at the\n"
-           "  start of the centreline, x along the first piece, z up. See hsmm_drake/railway.py\n"
-           f"  for the model. Length {_f(spec.length)} m, bridge {_f(b.height)} m high on\n"
-           f"  [{_f(b.start)}, {_f(b.end)}] m, car {_f(car.mass)} kg.\n-->\n",
-           f'<robot name="{MODEL_NAME}" xmlns:drake="http://drake.mit.edu">\n',
-           '  <material name="sleeper"><color rgba="0.45 0.3 0.18 1"/></material>\n',
-           '  <material name="rail"><color rgba="0.6 0.6 0.65 1"/></material>\n',
-           '  <material name="deck"><color rgba="0.55 0.2 0.12 1"/></material>\n',
-           '  <material name="pier"><color rgba="0.5 0.5 0.48 1"/></material>\n',
-           '  <material name="car_body"><color rgba="0.1 0.35 0.7 1"/></material>\n',
-           '  <material name="wheel"><color rgba="0.1 0.1 0.1 1"/></material>\n',
-           '  <material name="coupling"><color rgba="0.95 0.75 0.1 1"/></material>\n',
-           f'\n  <link name="{TRACK_BODY}">\n',
-           '    <inertial><origin xyz="0 0 0"/><mass value="1.0"/>'
-           '<inertia ixx="0.02" iyy="0.02" izz="0.04" ixy="0" ixz="0" iyz="0"/></inertial>\n']
-
-    def base(s):  # point on the sleeper bottoms (bed) below the centreline
-        p = spec.position(s)
-        p[2] -= spec.rail_height
-        return p
-
-    # Sleepers.
-    n_sleepers = int(math.floor(spec.length / spec.sleeper_spacing)) + 1
-    offset = 0.5 * (spec.length - (n_sleepers - 1) * spec.sleeper_spacing)
-    for k in range(n_sleepers):
-        s = offset + k * spec.sleeper_spacing
-        _, psi, _ = spec.plan(s)
-        g = spec.grade(s)
-        centre = base(s) + np.array([0, 0, 0.5 * SLEEPER_THICKNESS])
-        out.append(_box(f"sleeper_{k}", centre, (0.0, -math.atan(g), psi),
-                        (0.008, spec.gauge + 0.024, SLEEPER_THICKNESS), "sleeper"))
-    # Rails: straight boxes between break points, on both sides.
-    cuts = _breakpoints(spec)
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        for k, (s0, s1) in enumerate(zip(cuts[:-1], cuts[1:])):
-            ends = []
-            for s in (s0, s1):
-                _, n_here, _ = spec.frame(s)
-                ends.append(spec.position(s) + sign * 0.5 * spec.gauge * n_here)
-            # Extend by half a rail width at each end to close the chord gaps.
-            d = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
-            centre, rpy, size = _strip(ends[0] - 0.5 * RAIL_WIDTH * d,
-                                       ends[1] + 0.5 * RAIL_WIDTH * d, RAIL_WIDTH, rail_profile)
-            out.append(_box(f"rail_{side}_{k}", centre, rpy, size, "rail"))
-    # Bridge: deck pieces under the sleepers, piers, and the rail-top collision surfaces.
-    knots = b.knots()
-    for k in range(len(knots) - 1):
-        s0, s1 = knots[k, 0], knots[k + 1, 0]
-        if s1 - s0 <= 0:
-            continue
-        centre, rpy, size = _strip(base(s0), base(s1), spec.gauge + 0.04, DECK_THICKNESS)
-        out.append(_box(f"deck_{k}", centre, rpy, size, "deck"))
-        centre, rpy, size = _strip(spec.position(s0), spec.position(s1), spec.gauge + 0.02,
-                                   COLLISION_THICKNESS)
-        friction = ('<drake:proximity_properties>'
-                    f'<drake:mu_dynamic value="{_f(car.wheel_friction)}"/>'
-                    f'<drake:mu_static value="{_f(car.wheel_friction)}"/>'
-                    '<drake:point_contact_stiffness value="20000"/>'
-                    '<drake:hunt_crossley_dissipation value="20"/>'
-                    '</drake:proximity_properties>')
-        out.append(_box(f"rail_top_{k}", centre, rpy, size, None, kind="collision",
-                        extra=friction))
-    pier_height = b.height - DECK_THICKNESS
-    for k, s in enumerate((knots[1, 0], knots[2, 0])):
-        _, psi, _ = spec.plan(s)
-        centre = base(s)
-        centre[2] = 0.5 * pier_height
-        out.append(_box(f"pier_{k}", centre, (0.0, 0.0, psi),
-                        (0.012, spec.gauge + 0.03, pier_height), "pier"))
-    out.append("  </link>\n")
-
-    # The train.
-    m = car.mass
-    lx, ly, lz = car.length, car.width, car.body_height
-    zc = car.clearance + 0.5 * lz
-    ixx, iyy, izz = m / 12 * (ly**2 + lz**2), m / 12 * (lx**2 + lz**2), m / 12 * (lx**2 + ly**2)
-    r = car.wheel_radius
-    out.append(
-        f'\n  <link name="{GUIDE_BODY}">\n'
-        "    <!-- The flange guide: follows the rails in plan; (almost) massless. -->\n"
-        '    <inertial><origin xyz="0 0 0"/><mass value="0.0001"/>'
-        '<inertia ixx="1e-9" iyy="1e-9" izz="1e-9" ixy="0" ixz="0" iyz="0"/></inertial>\n'
-        "  </link>\n"
-        f'\n  <link name="{CAR_BODY}">\n'
-        f"    <!-- Car frame: origin on the rail-top centreline, x forward, z up. -->\n"
-        f'    <inertial><origin xyz="0 0 {_f(zc)}"/><mass value="{_f(m)}"/>'
-        f'<inertia ixx="{_f(ixx)}" iyy="{_f(iyy)}" izz="{_f(izz)}" ixy="0" ixz="0" iyz="0"/>'
-        "</inertial>\n"
-        + _box("body", (0, 0, zc), (0, 0, 0), (lx, ly, lz), "car_body"))
-    for k, (x, y) in enumerate([(sx * 0.35 * lx, sy * 0.5 * spec.gauge)
-                                for sx in (1, -1) for sy in (1, -1)]):
-        out.append(f'    <visual name="wheel_{k}"><origin xyz="{_vec((x, y, r))}" '
-                   f'rpy="{_vec((math.pi / 2, 0, 0))}"/><geometry><cylinder radius="{_f(r)}" '
-                   f'length="0.004"/></geometry><material name="wheel"/></visual>\n')
-    out.append(
-        f'    <visual name="coupling"><origin xyz="0 0 {_f(car.coupling_height)}"/>'
-        '<geometry><sphere radius="0.006"/></geometry><material name="coupling"/></visual>\n'
-        f'    <collision name="support"><origin xyz="0 0 {_f(r)}"/>'
-        f'<geometry><sphere radius="{_f(r)}"/></geometry>'
-        '<drake:proximity_properties>'
-        f'<drake:mu_dynamic value="{_f(car.wheel_friction)}"/>'
-        f'<drake:mu_static value="{_f(car.wheel_friction)}"/>'
-        '<drake:point_contact_stiffness value="20000"/>'
-        '<drake:hunt_crossley_dissipation value="20"/>'
-        '</drake:proximity_properties></collision>\n'
-        "  </link>\n"
-        f'  <frame name="{COUPLING_FRAME}" link="{CAR_BODY}" '
-        f'xyz="0 0 {_f(car.coupling_height)}" rpy="0 0 0"/>\n')
-
-    curves = []
-    for p in spec.pieces:
-        if isinstance(p, LineSegment):
-            curves.append(f'      <drake:line_segment length="{_f(p.length)}"/>\n')
-        else:
-            curves.append(f'      <drake:circular_arc radius="{_f(p.radius)}" '
-                          f'angle="{p.angle!r}"/>\n')
-    out.append(
-        f'\n  <drake:joint name="{TRACK_JOINT}" type="curvilinear">\n'
-        f'    <origin xyz="0 0 {_f(spec.rail_height)}" rpy="0 0 0"/>\n'
-        f'    <parent link="{TRACK_BODY}"/>\n    <child link="{GUIDE_BODY}"/>\n'
-        '    <drake:initial_tangent xyz="1 0 0"/>\n    <drake:plane_normal xyz="0 0 1"/>\n'
-        '    <drake:is_periodic value="false"/>\n'
-        f'    <dynamics damping="{_f(spec.damping)}"/>\n'
-        "    <drake:curves>\n" + "".join(curves) + "    </drake:curves>\n"
-        "  </drake:joint>\n"
-        f'\n  <joint name="{LIFT_JOINT}" type="prismatic">\n'
-        "    <!-- The car rests on the rails (lower limit) or on the bridge surfaces. -->\n"
-        f'    <parent link="{GUIDE_BODY}"/>\n    <child link="{CAR_BODY}"/>\n'
-        '    <origin xyz="0 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>\n'
-        f'    <limit lower="0" upper="{_f(b.height + 0.1)}" effort="0" velocity="10"/>\n'
-        '    <dynamics damping="0"/>\n'
-        "  </joint>\n"
-        "</robot>\n")
-    return "".join(out)
-
-
-def write_track_urdf(spec: TrackSpec = DEFAULT_TRACK, path: str | Path | None = None) -> Path:
-    """Writes :func:`track_urdf` of ``spec`` to ``path`` (default: the package's
-    ``railway/track.urdf``) and returns the path."""
-    path = Path(path) if path is not None else models_dir() / "railway" / "track.urdf"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(track_urdf(spec))
-    return path
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Write the model railway URDF.")
-    parser.add_argument("path", nargs="?", default=None,
-                        help="output file (default: models/railway/track.urdf)")
-    args = parser.parse_args(argv)
-    print(write_track_urdf(DEFAULT_TRACK, args.path))
-
-
-if __name__ == "__main__":
-    main()
