@@ -78,10 +78,18 @@ def test_diagram_script_writes_its_outputs(tmp_path):
     argv = sys.argv
     sys.argv = [str(script), "--out", str(tmp_path), "--grid", "2"]
     try:
-        runpy.run_path(str(script), run_name="__main__")
+        with pytest.raises(SystemExit) as stop:
+            runpy.run_path(str(script), run_name="__main__")
     finally:
         sys.argv = argv
-    for name in ("fig2.png", "sweep.png", "metrics.json", "s_shape.html", "s_shape_model.npz"):
+    assert stop.value.code == 0
+    for name in ("fig2.png", "fig2.pdf", "sweep.png", "metrics.json", "s_shape.html", "s_shape_model.npz"):
         assert (tmp_path / name).stat().st_size > 1000, name
     html = (tmp_path / "s_shape.html").read_text()
     assert "<script" in html and "animation" in html.lower()
+    assert "left to right: TIME (eq. 2)" in html or "TIME" in html      # the caption names the panels
+    import json
+
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics["sweep"]) >= {"w1", "w2", "skipped_fraction_perturbed", "path_error_perturbed"}
+    assert set(metrics["mechanisms"]) == {"time", "gmm", "hmm", "thmm", "hsmm", "thsmm"}

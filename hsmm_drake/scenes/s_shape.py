@@ -10,6 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from ..data import load_lasa
+from ..mechanism import WeightingChoice
 from ..metrics import densify, distance_to_path, rmse, skipped_fraction
 from ..skill import Skill
 from ..systems.point_plant import KinematicPointPlant
@@ -46,14 +47,6 @@ def mean_demo(skill: Skill) -> np.ndarray:
     return np.mean(skill.demos, axis=0)
 
 
-def mechanism_options(name: str, config: SShapeConfig, w1=None, w2=None) -> dict:
-    if name in ("hsmm", "thsmm"):
-        return {"form": config.form}
-    if name == "generalized":
-        return {"form": config.form, "w1": w1, "w2": w2}
-    return {}
-
-
 def build_diagram(skill: Skill, weighting, x0, n_steps_hold=()):
     """The skill's policy (weighter -> bank) closing the loop on a kinematic point, with loggers of
     the position and the weights."""
@@ -79,12 +72,19 @@ def reproduce(skill: Skill, weighting, n_steps: int, hold=()):
     return X, H
 
 
-def evaluate(skill: Skill, config: SShapeConfig, name: str, w1=None, w2=None) -> dict:
-    """Normal and perturbed reproductions of one mechanism and their metrics."""
-    opts = mechanism_options(name, config, w1, w2)
-    normal = reproduce(skill, skill.weighting(name, **opts), config.n_samples)
-    perturbed = reproduce(skill, skill.weighting(name, **opts), config.n_steps_perturbed, [config.hold])
-    return {"name": name, "normal": normal, "perturbed": perturbed,
+def evaluate(skill: Skill, config: SShapeConfig, name, w1=None, w2=None) -> dict:
+    """Normal and perturbed reproductions of one mechanism and their metrics. ``name``: a
+    mechanism name (with ``w1``, ``w2`` for "generalized": eq. (6) evaluated literally, also at
+    its corners) or a :class:`~hsmm_drake.mechanism.WeightingChoice`; the HSMM form is the
+    config's unless the choice says one."""
+    if isinstance(name, WeightingChoice):
+        choice = name
+    else:
+        choice = WeightingChoice(name, (("w1", w1), ("w2", w2)) if name == "generalized" else ())
+    normal = reproduce(skill, choice.make(skill, form=config.form), config.n_samples)
+    perturbed = reproduce(skill, choice.make(skill, form=config.form), config.n_steps_perturbed, [config.hold])
+    return {"name": choice.name if choice.name != "generalized" else choice.key, "label": choice.label,
+            "normal": normal, "perturbed": perturbed,
             "metrics": reproduction_metrics(skill, config, normal, perturbed)}
 
 
@@ -108,3 +108,24 @@ def reproduction_metrics(skill: Skill, config: SShapeConfig, normal, perturbed) 
         "hold_point": hold_point.tolist(),
         "skip_tolerance": float(tol),
     }
+
+
+SWEEP_MEASURES = ("skipped_fraction_perturbed", "path_error_perturbed", "rmse_normal", "end_distance_perturbed")
+
+
+def run_sweep(skill: Skill, config: SShapeConfig, n_grid: int, progress: bool = False) -> dict:
+    """The generalized weighting (eq. 6) over an n_grid x n_grid grid of (w1, w2) in [0, 1]^2:
+    {"w1": [...], "w2": [...], measure: [[value at (w1_i, w2_j)]]} for the :data:`SWEEP_MEASURES`."""
+    from ..progress import progress_bar
+
+    grid = np.linspace(0.0, 1.0, n_grid)
+    out = {"w1": grid.tolist(), "w2": grid.tolist(), **{k: [] for k in SWEEP_MEASURES}}
+    with progress_bar(n_grid * n_grid, "S-shape: (w1, w2) sweep", "run", enabled=progress) as bar:
+        for w1 in grid:
+            rows = []
+            for w2 in grid:
+                rows.append(evaluate(skill, config, "generalized", w1=float(w1), w2=float(w2))["metrics"])
+                bar.update(1)
+            for k in SWEEP_MEASURES:
+                out[k].append([r[k] for r in rows])
+    return out

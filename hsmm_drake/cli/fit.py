@@ -1,0 +1,71 @@
+"""``hsmm-drake fit``: learn a skill from demonstrations in files and write its model file.
+
+    hsmm-drake fit demo1.csv demo2.csv --dt 0.01 --states 6 -o skill.npz
+    hsmm-drake fit demos.npy --time-column ... (a first column of times gives dt)
+
+Each .npy holds one (N, D) demonstration or a stack (M, N, D); each .npz one array per
+demonstration; each .csv/.txt one demonstration, a sample per row (a header line is skipped).
+The model file (validated, no pickle) is read back by ``Skill.load`` and ``hsmm-drake reproduce``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..progress import progress_bar, say
+from ._common import Command, add_common, number, setup_logging
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("files", nargs="+", type=Path, help="demonstration files (.npy, .npz, .csv, .txt)")
+    parser.add_argument("-o", "--output", type=Path, default=Path("skill.npz"),
+                        help="model file to write (default: skill.npz)")
+    parser.add_argument("--dt", type=float, default=None, help="sample period of the demonstrations (s)")
+    parser.add_argument("--time-column", action="store_true",
+                        help="the first column of each file is time (s): dt is read from it")
+    parser.add_argument("--delimiter", default=None, help="column separator of text files "
+                                                          "(default: ',' for .csv, whitespace for .txt)")
+    parser.add_argument("--states", type=int, default=6, help="number of states K (default: 6)")
+    parser.add_argument("--stability", choices=("auto", "certified", "via_points"), default="auto",
+                        help="how the linear systems are made to arrive (default: auto; see the README)")
+    parser.add_argument("--eps", type=float, default=None, help="contraction margin (1/s) of every system "
+                                                                "(default: 0.4 / mean demonstration duration)")
+    parser.add_argument("--attractors", choices=("free", "segment_ends"), default="free",
+                        help="the via-point systems' own points (default: free)")
+    parser.add_argument("--form", choices=("occupancy", "paper"), default="occupancy",
+                        help="the HSMM form of the weightings named later (default: occupancy)")
+    add_common(parser)
+
+
+def run(args) -> int:
+    from ..data import load_demonstrations
+    from ..skill import Skill
+
+    setup_logging(args.verbose)
+    demos, dt = load_demonstrations(args.files, time_column=args.time_column, delimiter=args.delimiter)
+    if args.dt is not None:
+        if dt is not None and abs(dt - args.dt) > 0.01 * args.dt:
+            raise ValueError(f"--dt {args.dt} disagrees with the time column ({dt:.6g} s)")
+        dt = args.dt
+    if dt is None:
+        raise ValueError("give the sample period with --dt (or --time-column)")
+    say(f"{len(demos)} demonstrations of D = {demos[0].shape[1]}, {min(map(len, demos))}-"
+        f"{max(map(len, demos))} samples, dt = {dt:.6g} s")
+    with progress_bar(1, "fit", "skill") as bar:
+        skill = Skill.fit(demos, dt, args.states, stability=args.stability, eps=args.eps,
+                          attractors=args.attractors, form=args.form)
+        bar.update(1)
+    report = skill.fit_report
+    errors = report.get("training_rmse")
+    say(f"K = {skill.n_states} states, {skill.stability} systems "
+        f"({'chosen by auto' if args.stability == 'auto' else 'as asked'}) in {number(report['seconds'])} s")
+    if errors:
+        say("  training RMSE: " + ", ".join(f"{k} {v:.4g}" for k, v in errors.items()))
+    say(f"  durations (steps): " + ", ".join(f"{d:.1f}" for d in skill.hsmm.duration_means_))
+    path = skill.save(args.output, {"source": [str(f) for f in args.files]})
+    say(f"model: {path}")
+    return 0
+
+
+COMMAND = Command("fit", "learn a skill from demonstration files (.npy/.npz/.csv) into a model file",
+                  add_arguments, run, description=__doc__)

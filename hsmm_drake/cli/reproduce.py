@@ -1,0 +1,84 @@
+"""``hsmm-drake reproduce``: reproduce a saved skill with one or more weightings, optionally
+held still over step intervals, and write a figure, metrics and an HTML recording.
+
+    hsmm-drake reproduce skill.npz -w thsmm -w gmm --hold 95 160 --steps 260 --out outputs/repro
+
+The reproduction is the skill's rollout (equal, step for step, to its Drake policy closing the
+loop on a kinematic point): x_{n+1} = x_n + dt f(x_n, h_n), frozen during the holds, which
+the weighting never learns of.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..progress import say
+from ._common import Command, add_common, add_weighting, number, print_outputs, setup_logging, weightings, write_json
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("model", type=Path, help="a model file written by Skill.save or hsmm-drake fit")
+    add_weighting(parser, "thsmm")
+    parser.add_argument("--hold", type=int, nargs=2, action="append", default=None, metavar=("FIRST", "LAST"),
+                        help="hold the point still during these steps (1-based, inclusive); repeatable")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="steps of the reproduction (default: the demonstrations' length plus the holds)")
+    parser.add_argument("--x0", type=float, nargs="+", default=None, help="start point (default: the skill's)")
+    parser.add_argument("--units", default="", help="the data's unit, for the axes (e.g. mm)")
+    parser.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
+    add_common(parser, out="outputs/reproduce")
+
+
+def run(args) -> int:
+    from ..plots import reproduction_figure
+    from ..recording import record_point_reproductions
+    from ..skill import Skill
+
+    setup_logging(args.verbose)
+    skill = Skill.load(args.model)
+    holds = [tuple(h) for h in (args.hold or [])]
+    held_steps = sum(last - first + 1 for first, last in holds)
+    n_steps = args.steps or skill.n_steps + held_steps
+    x0 = None if args.x0 is None else np.asarray(args.x0, float)
+    choices = weightings(args, ("thsmm",))
+    args.out.mkdir(parents=True, exist_ok=True)
+    span = float(np.linalg.norm(np.ptp(np.vstack([skill.hsmm.means_, skill.start]), axis=0))) or 1.0
+    runs, metrics = {}, {}
+    for choice in choices:
+        X, H = skill.rollout(choice.make(skill), x0, n_steps, hold=holds)
+        runs[choice.label] = (X, H)
+        end = None if skill.goal is None else float(np.linalg.norm(X[-1] - skill.goal))
+        metrics[choice.key] = {"label": choice.label, "end_distance_to_goal": end,
+                               "arrived": None if end is None else bool(end <= 0.01 * span),
+                               "final_speed": float(np.linalg.norm(X[-1] - X[-2]) / skill.dt) if len(X) > 1 else 0.0,
+                               "path_length": float(np.sum(np.linalg.norm(np.diff(X, axis=0), axis=1))),
+                               "final_weights": H[-1].tolist()}
+    outputs = {"figure": reproduction_figure(args.out / "reproduction.png", skill, runs, holds, args.units,
+                                             title=f"{args.model.name}: {n_steps} steps of dt = {skill.dt:.4g} s"
+                                                   + (", held at steps " + ", ".join(f"{a}-{b}" for a, b in holds)
+                                                      if holds else ""))}
+    outputs["metrics"] = write_json(args.out / "metrics.json", {
+        "model": str(args.model), "n_steps": n_steps, "dt": skill.dt, "holds": holds, "units": args.units,
+        "goal": None if skill.goal is None else skill.goal.tolist(), "weightings": metrics})
+    if not args.no_html:
+        D = skill.systems.n_dims
+        scale = 0.5 / span                       # the movement about half a metre wide in the viewer
+        outputs["html"] = record_point_reproductions(
+            args.out / "reproduction.html", [], {c.key: runs[c.label][0] for c in choices}, skill.dt,
+            markers={c.key: runs[c.label][0][holds[0][0] - 1] for c in choices} if holds and D in (2, 3) else None,
+            scale=scale, labels={c.key: c.label.split(" (")[0] for c in choices},
+            caption=f"{args.model.name}: " + ", ".join(c.label for c in choices)
+                    + (f"; held at steps {holds} (black: where the first hold began)" if holds else ""))
+    unit = f" {args.units}" if args.units else ""
+    say(f"{'weighting':28s} {'end to goal':>12s} {'path length':>12s}")
+    for m in metrics.values():
+        say(f"{m['label']:28s} {number(m['end_distance_to_goal'], 3):>12s} {number(m['path_length'], 2):>12s}"
+            f"   ({unit.strip() or 'data units'})")
+    print_outputs(outputs)
+    return 0
+
+
+COMMAND = Command("reproduce", "reproduce a model file with weightings and holds: figure, metrics, HTML",
+                  add_arguments, run, description=__doc__)

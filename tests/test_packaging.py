@@ -1,0 +1,60 @@
+"""The installed package is self-contained: the wheel carries the robot models, and a WAM
+station builds and runs from a folder outside the repository, in a fresh virtual environment
+whose hsmm_drake is the wheel's (not the editable install of the repository)."""
+
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SCRIPT = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    import numpy as np
+    import hsmm_drake
+    from hsmm_drake.models import models_dir
+    from hsmm_drake.scenes.station import WamScenario, make_wam_station
+    from pydrake.systems.analysis import Simulator
+
+    here = Path(hsmm_drake.__file__).resolve()
+    assert Path(sys.prefix).resolve() in here.parents, f"not the wheel's hsmm_drake: {here}"
+    assert models_dir().resolve().parent == here.parent, models_dir()
+    station = make_wam_station(WamScenario())
+    context = station.CreateDefaultContext()
+    station.GetInputPort("velocity_command").FixValue(context, np.zeros(3))
+    simulator = Simulator(station, context)
+    simulator.AdvanceTo(0.2)
+    tip = station.GetOutputPort("wam.tip_position").Eval(simulator.get_context())
+    print("tip", np.round(tip, 3), "from", here)
+""")
+
+
+def test_wheel_installs_and_runs_a_wam_scene_outside_the_repository(tmp_path):
+    source = tmp_path / "source"                     # build from a copy: no build/ left in the repository
+    shutil.copytree(ROOT / "hsmm_drake", source / "hsmm_drake",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, source / name)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
+                    "-q", "-w", str(wheels), str(source)], check=True, env=env, cwd=tmp_path)
+    (wheel,) = wheels.glob("hsmm_drake-*.whl")
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True, env=env)
+    python = venv / "bin" / "python"
+    subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--force-reinstall", "--no-index", "-q",
+                    str(wheel)], check=True, env=env, cwd=tmp_path)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    done = subprocess.run([str(python), "-c", SCRIPT], capture_output=True, text=True, env=env, cwd=elsewhere)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "tip [0.124 0.    1.20" in done.stdout and str(venv) in done.stdout, done.stdout
+    cli = subprocess.run([str(venv / "bin" / "hsmm-drake"), "--help"], capture_output=True, text=True, env=env,
+                         cwd=elsewhere)
+    assert cli.returncode == 0 and "s-shape" in cli.stdout, cli.stderr
