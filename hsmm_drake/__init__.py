@@ -7,5 +7,6 @@ explicit-duration Hidden Markov Model" (IROS 2011) on top of Drake.
 __version__ = "0.1.0"
 
 from .skill import Skill  # noqa: E402  (the library's entry point)
+from .mechanism import WeightingChoice  # noqa: E402
 
-__all__ = ["Skill", "__version__"]
+__all__ = ["Skill", "WeightingChoice", "__version__"]

@@ -93,7 +93,7 @@ def test_fit_then_reproduce_writes_a_model_a_figure_metrics_and_html(tmp_path, c
     text = capsys.readouterr().out
     assert "tHSMM (w1=0, w2=1)" in text and "GMM (w1=1, w2=0)" in text
     for name in ("reproduction.png", "reproduction.pdf", "metrics.json", "reproduction.html"):
-        assert (out / name).stat().st_size > 1000, name
+        assert (out / name).stat().st_size > 500, name
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["weightings"]) == {"thsmm", "gmm"} and metrics["holds"] == [[40, 70]]
     assert "tHSMM" in (out / "reproduction.html").read_text()

@@ -38,9 +38,17 @@ def add_common(parser: argparse.ArgumentParser, out: str | None = None) -> None:
                         help="log the learning (EM iterations), every sweep run and full tracebacks")
 
 
+def weighting_argument(text: str) -> WeightingChoice:
+    """argparse type of --weighting: the parse error's own message reaches the user."""
+    try:
+        return WeightingChoice.parse(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def add_weighting(parser: argparse.ArgumentParser, default_help: str) -> None:
     """--weighting (repeatable) and --w1/--w2 (the generalized weighting of eq. 6)."""
-    parser.add_argument("--weighting", "-w", action="append", type=WeightingChoice.parse, metavar="W",
+    parser.add_argument("--weighting", "-w", action="append", type=weighting_argument, metavar="W",
                         help="a mechanism (time, gmm, hmm, thmm, hsmm, thsmm), 'w1=A,w2=B' or "
                              f"'name:option=value'; repeat for several (default: {default_help})")
     parser.add_argument("--w1", type=float, default=None, help="with --w2: add the generalized weighting "

@@ -112,7 +112,7 @@ class MelodyTask(RobotTask):
         buttons from the front, so the three stand apart."""
         return WamScenario(directives=[ModelDirective(add_directives=AddDirectives(file=MELODY_DIRECTIVES))],
                            perturbations=list(perturbations),
-                           camera_position=[1.25, -0.55, 1.45], camera_target=[0.05, 0.0, 0.85])
+                           camera_position=[1.0, -0.42, 1.32], camera_target=[0.0, 0.0, 0.88])
 
     def teacher_path(self) -> TeacherPath:
         c = self.config

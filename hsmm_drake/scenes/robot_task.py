@@ -18,6 +18,7 @@ a sweep go. Everything else is here and written once:
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib
 import multiprocessing
@@ -255,10 +256,10 @@ def build_run(task: RobotTask, skill: Skill, weighting, perturbations: Sequence[
     on the robot, where the controller runs 10 times faster than the HSMM."""
     choice = WeightingChoice.parse(weighting)
     scenario = task.scenario(perturbations)
-    if control_period is not None:
-        scenario = dataclasses.replace(scenario, control_period=control_period,
-                                       plant_config=dataclasses.replace(scenario.plant_config,
-                                                                        time_step=control_period))
+    if control_period is not None:             # the plant steps at the control period too
+        plant_config = copy.copy(scenario.plant_config)
+        plant_config.time_step = control_period
+        scenario = dataclasses.replace(scenario, control_period=control_period, plant_config=plant_config)
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_wam_station(scenario, meshcat))
     policy = builder.AddNamedSystem("policy", skill.policy(choice.make(skill), sampled=True))
