@@ -225,10 +225,11 @@ SWEEP_PANELS = (("skipped_fraction_perturbed", "skipped fraction of the path aft
                 ("path_error_perturbed", "mean distance to the demonstrated path", " [mm]"))
 
 
-def sweep_figure(sweep: dict, path, curves: list[dict] | None = None) -> list[Path]:
+def sweep_figure(sweep: dict, path, curves: list[dict] | None = None, hold=None) -> list[Path]:
     """The generalized weighting's grid over (w1, w2) (``sweep``: "w1", "w2" and one (n, n) grid
     per measure of :data:`SWEEP_PANELS`), and below it any further ``curves``: dicts with
-    ``label``, ``x`` (values of the knob), ``xlabel`` and the same measures as lists."""
+    ``label``, ``x`` (values of the knob), ``xlabel`` and the same measures as lists. ``hold``:
+    (first, last) iterations of the hold, for the title."""
     w1 = np.array(sweep["w1"])
     curves = list(curves or [])
     n_rows = 1 + bool(curves)
@@ -246,7 +247,8 @@ def sweep_figure(sweep: dict, path, curves: list[dict] | None = None) -> list[Pa
             ax.plot(curve["x"], curve[key], marker="o", label=curve["label"])
         ax.set(xlabel=curves[0].get("xlabel", "knob"), title=title + unit)
         ax.legend(fontsize=8)
-    fig.suptitle("generalized weighting (eq. 6) with continuous w1, w2, held during the perturbation")
+    held = f"iterations {hold[0]}-{hold[1]}" if hold else "the perturbation"
+    fig.suptitle(f"generalized weighting (eq. 6) with continuous w1, w2, held during {held}")
     fig.tight_layout()
     return save_figure(fig, path)
 

@@ -94,8 +94,9 @@ def record_point_reproductions(path: Path, demos, runs: dict, dt: float, markers
     try:
         meshcat.Delete()
         meshcat.SetProperty("/Grid", "visible", False)
+        meshcat.SetProperty("/Axes", "visible", False)
         centre = np.array([spacing * (len(runs) - 1) / 2, 0.0, 0.25])
-        meshcat.SetCameraPose(centre + np.array([0.0, -2.4, 0.3]), centre)
+        meshcat.SetCameraPose(centre + np.array([0.0, -0.55 * spacing * len(runs) - 0.4, 0.2]), centre)
         meshcat.StartRecording(frames_per_second=fps, set_visualizations_while_recording=False)
         n_frames = 1 + max(len(X) for X in runs.values())
         for col, (name, X) in enumerate(runs.items()):
@@ -105,7 +106,7 @@ def record_point_reproductions(path: Path, demos, runs: dict, dt: float, markers
             colour = PALETTE[col % len(PALETTE)]
             top = _xyz(np.vstack(list(demos) + [X]), scale, offset)
             draw_text(meshcat, f"{name}/label", labels[name],
-                      (top[0].min(), 0.0, top[2].max() + 0.08), height=0.07, colour=colour)
+                      (top[0].min(), 0.0, top[2].max() + 0.06), height=0.08)
             meshcat.SetLine(f"{name}/path", _xyz(X, scale, offset), 3.0, colour)
             meshcat.SetObject(f"{name}/point", Sphere(0.03), colour)
             if markers and name in markers:

@@ -103,7 +103,8 @@ def run_robot(args, task_cls, summarize: Callable, figure: Callable, extra: Call
             if meshcat is not None:
                 outputs[f"html {choice.key}"] = write_html(
                     meshcat, out / f"{task.name}_{choice.key}.html",
-                    f"{task.name}: {choice.label}, held {start:.2f}-{start + duration:.2f} s")
+                    f"{task.name}: {choice.label}, held {start:.2f}-{start + duration:.2f} s"
+                    + (f"; {task.recording_note}" if task.recording_note else ""))
             say(f"{choice.label}: normal: {normal[choice.key].summary().split(': ', 1)[-1]}")
             say(f"{' ' * len(choice.label)}  held:   {held[choice.key].summary().split(': ', 1)[-1]}")
 

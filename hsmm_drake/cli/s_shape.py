@@ -68,7 +68,7 @@ def run(args) -> int:
 
     outputs = {"figure": figure2(skill, results, config, args.out / "fig2.png")}
     if sweep is not None:
-        outputs["sweep"] = sweep_figure(sweep, args.out / "sweep.png")
+        outputs["sweep"] = sweep_figure(sweep, args.out / "sweep.png", hold=config.hold)
     outputs["metrics"] = args.out / "metrics.json"
     outputs["model"] = skill.save(args.out / "s_shape_model.npz", {"shape": config.shape})
     metrics = {

@@ -106,6 +106,7 @@ class MelodyTask(RobotTask):
     name: ClassVar[str] = "melody"
     config_type: ClassVar[type] = MelodyConfig
     weightings: ClassVar[tuple[str, ...]] = ("thsmm", "gmm")
+    recording_note: ClassVar[str] = "the buttons, left to right: white, red, blue (the melody's order)"
 
     def scenario(self, perturbations=()) -> WamScenario:
         """The WAM on its table behind the three buttons; the camera looks along the row of

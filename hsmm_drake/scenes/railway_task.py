@@ -194,7 +194,7 @@ def railway_scenario(config: RailwayConfig | None = None, perturbations=(),
                        plant_config=MultibodyPlantConfig(time_step=control_period),
                        grasps=[GraspConfig(hand=GRASP_FRAME, object=f"{MODEL_NAME}::{COUPLING_FRAME}",
                                            stiffness=config.grasp_stiffness, damping=config.grasp_damping)],
-                       camera_position=[1.05, -0.45, 1.55], camera_target=[0.06, 0.0, 0.78])
+                       camera_position=[0.8, -0.38, 1.3], camera_target=[0.05, 0.0, 0.78])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -258,6 +258,7 @@ class RailwayTask(RobotTask):
     name: ClassVar[str] = "railway"
     config_type: ClassVar[type] = RailwayConfig
     weightings: ClassVar[tuple[str, ...]] = ("gmm", "thsmm")
+    recording_note: ClassVar[str] = "a red sphere appears where and when the train derails"
 
     def scenario(self, perturbations=()) -> WamScenario:
         return railway_scenario(self.config, perturbations)

@@ -114,6 +114,8 @@ class RobotTask:
     config_type: ClassVar[type] = TaskConfig
     weightings: ClassVar[tuple[str, ...]] = ("thsmm", "gmm")
     """The weightings the experiment compares (the paper's right one first)."""
+    recording_note: ClassVar[str] = ""
+    """What a viewer of the task's recordings should know (shown over the HTML page)."""
 
     def __init__(self, config: TaskConfig | None = None, **changes):
         config = config or self.config_type()
