@@ -156,6 +156,22 @@ def test_scenario_loads_from_yaml():
         load_wam_scenario()
 
 
+def test_scenario_yaml_chooses_grasps_and_camera():
+    scenario = load_wam_scenario(data="""
+camera_position: [1.0, -0.4, 1.3]
+camera_target: [0.0, 0.0, 0.9]
+grasps:
+- {hand: pusher::tip, object: table::table, stiffness: 100.0}
+""")
+    assert scenario.grasps[0].stiffness == 100.0 and scenario.grasps[0].damping == 3.0
+    station = make_wam_station(scenario)
+    from hsmm_drake.scenes.station import grasps_of
+
+    assert len(grasps_of(station)) == 1
+    with pytest.raises(ValueError, match="grasp 0"):
+        make_wam_station(load_wam_scenario(data="grasps: [{hand: pusher::tip}]"))
+
+
 def test_scenario_file_in_models_loads():
     scenario = load_wam_scenario(str(models_dir() / "scenes" / "wam_perturbed.scenario.yaml"))
     assert [p.kind for p in scenario.perturbations] == ["hold", "push"]

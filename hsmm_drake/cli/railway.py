@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from ..progress import say
 from ._common import Command, number, print_outputs
-from ._robot import add_robot_arguments, format_stats, run_robot, stats, sweep_runs
+from ._robot import add_robot_arguments, run_robot, stats, sweep_runs
 
 
 def add_arguments(parser) -> None:

@@ -229,7 +229,7 @@ def write_track_urdf(spec: TrackSpec = DEFAULT_TRACK, path: str | Path | None = 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Write the model railway URDF.")
     parser.add_argument("path", nargs="?", default=None,
-                        help="output file (default: models/railway/track.urdf)")
+                        help="output file (default: the package's models/railway/track.urdf)")
     args = parser.parse_args(argv)
     print(write_track_urdf(DEFAULT_TRACK, args.path))
 

@@ -23,7 +23,6 @@ import dataclasses
 import importlib
 import multiprocessing
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, ClassVar, Sequence
 
 import numpy as np
