@@ -96,7 +96,8 @@ def record_point_reproductions(path: Path, demos, runs: dict, dt: float, markers
         meshcat.SetProperty("/Grid", "visible", False)
         meshcat.SetProperty("/Axes", "visible", False)
         centre = np.array([spacing * (len(runs) - 1) / 2, 0.0, 0.25])
-        meshcat.SetCameraPose(centre + np.array([0.0, -0.55 * spacing * len(runs) - 0.4, 0.2]), centre)
+        distance = 0.4 * (spacing * (len(runs) - 1) + 0.5) + 0.15      # the row of panels fills the view
+        meshcat.SetCameraPose(centre + np.array([0.0, -distance, 0.1 * distance]), centre)
         meshcat.StartRecording(frames_per_second=fps, set_visualizations_while_recording=False)
         n_frames = 1 + max(len(X) for X in runs.values())
         for col, (name, X) in enumerate(runs.items()):
