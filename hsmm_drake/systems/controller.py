@@ -94,7 +94,10 @@ class CompliantControllerConfig:
 class _Kinematics:
     """Everything the torque and the measurements need from one arm state (a cache value)."""
 
-    __slots__ = ("q", "v", "p", "R", "J", "ee_velocity", "tau_feedforward", "M")
+    __slots__ = ("q", "v", "p", "R", "J", "ee_velocity", "tau_feedforward", "M", "plant_context")
+
+    def __init__(self, plant_context=None):
+        self.plant_context = plant_context      # the controller plant's, at the state of the rest
 
 
 class CartesianCompliantController(LeafSystem):
@@ -158,17 +161,14 @@ class CartesianCompliantController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
 
         state_ticket = {self.input_port_ticket(self._state_port.get_index())}
-        # The controller plant's context lives in this system's context (one per simulation,
-        # cloned with it), as Drake's own controllers keep theirs, not on the system object.
-        self._plant_context = self.DeclareCacheEntry(
-            "plant_context", ValueProducer(
-                allocate=AbstractValue.Make(controller_plant.CreateDefaultContext()).Clone,
-                calc=self._calc_plant_context),
-            prerequisites_of_calc=state_ticket)
+        # The controller plant's context lives in this cache entry, so in this system's context
+        # (one per simulation, cloned with it), as Drake's own controllers keep theirs, not on
+        # the system object; the entry's value also holds what is computed from it.
         self._kinematics = self.DeclareCacheEntry(
-            "kinematics", ValueProducer(allocate=AbstractValue.Make(_Kinematics()).Clone,
-                                        calc=self._calc_kinematics),
-            prerequisites_of_calc={self._plant_context.ticket()})
+            "kinematics", ValueProducer(
+                allocate=AbstractValue.Make(_Kinematics(controller_plant.CreateDefaultContext())).Clone,
+                calc=self._calc_kinematics),
+            prerequisites_of_calc=state_ticket)
         self._torque_port = self.DeclareStateOutputPort("torque", self._torque_state)
         self._position_port = self.DeclareVectorOutputPort(
             "measured_position", 3, self._calc_measured_position,
@@ -255,17 +255,14 @@ class CartesianCompliantController(LeafSystem):
 
     # ------------------------------------------------------------ callbacks
 
-    def _calc_plant_context(self, context, abstract_value) -> None:
-        """The controller plant's context at the measured arm state (updated in place)."""
-        self._plant.SetPositionsAndVelocities(abstract_value.get_mutable_value(),
-                                              self._state_port.Eval(context))
-
     def _calc_kinematics(self, context, abstract_value) -> None:
-        """All the state-only quantities, computed once per state on the private context."""
+        """All the state-only quantities, computed once per state on the cached plant context
+        (the value is updated in place)."""
         x = self._state_port.Eval(context)
         n = self._n
-        plant, pc = self._plant, self._plant_context.Eval(context)
-        kin = _Kinematics()
+        kin = abstract_value.get_mutable_value()
+        plant, pc = self._plant, kin.plant_context
+        plant.SetPositionsAndVelocities(pc, x)
         kin.q, kin.v = x[:n], x[n:]
         X_WE = self._frame.CalcPoseInWorld(pc)
         kin.p = X_WE.translation()
@@ -280,7 +277,6 @@ class CartesianCompliantController(LeafSystem):
             tau += plant.CalcBiasTerm(pc)
         kin.tau_feedforward = tau
         kin.M = plant.CalcMassMatrix(pc) if self._use_null_space else self._no_mass_matrix
-        abstract_value.set_value(kin)
 
     def _calc_measured_position(self, context, output) -> None:
         output.SetFromVector(self._kinematics.Eval(context).p)
