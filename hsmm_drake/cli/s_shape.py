@@ -14,9 +14,8 @@ import time
 import numpy as np
 
 from ..progress import progress_bar, say
+from ..scenes.s_shape import PAPER_MECHANISMS as DEFAULT_WEIGHTINGS
 from ._common import Command, add_common, add_weighting, number, print_outputs, setup_logging, weightings, write_json
-
-DEFAULT_WEIGHTINGS = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm")
 
 
 def add_arguments(parser) -> None:
