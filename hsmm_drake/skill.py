@@ -46,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .learning import GaussianHSMM
+from .learning import GaussianHSMM, select_n_states
+from .learning.model_selection import CRITERIA
 from .learning.lyapunov import estimate_lyapunov_matrix
 from .learning.stable_ds import LinearSystems, fit_stable_linear_systems
 from .weighting import DEFAULT_HSMM_FORM, HSMM_FORMS, Weighting, make_weighting
@@ -85,16 +86,20 @@ class Skill:
 
     # -- learning -------------------------------------------------------------------------------
     @classmethod
-    def fit(cls, demos, dt: float, n_states: int = 6, *, stability: str = "auto", eps: float | None = None,
+    def fit(cls, demos, dt: float, n_states: int | str = 6, *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
             form: str = DEFAULT_HSMM_FORM,
-            auto_tolerance: float = 1.25, hsmm_options: dict | None = None) -> "Skill":
+            auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
+            candidates=range(2, 13)) -> "Skill":
         """Learn a skill from demonstrations of any lengths.
 
         Args:
             demos: list of (N_m, D) arrays sampled every ``dt`` seconds.
             dt: the sample period (s).
-            n_states: number of states K.
+            n_states: number of states K, or "bic" / "aic": the candidate with the lowest criterion
+                (:func:`hsmm_drake.learning.select_n_states`). On smooth demonstrations both keep
+                improving with K (samples along a path are not independent), so they tend to pick
+                the largest candidate: the range of ``candidates`` is then the real choice.
             stability: "auto", "certified" or "via_points" (module docstring).
             eps: contraction margin (1/s) of every system. None: 0.4 / (mean demonstration
                 duration), slow against the movement, so it barely constrains the fit, yet a
@@ -109,6 +114,7 @@ class Skill:
             auto_tolerance: "auto" keeps the certificate while its training error is at most
                 this many times the via-point systems'.
             hsmm_options: extra keyword arguments of :class:`GaussianHSMM`.
+            candidates: the numbers of states tried with ``n_states="bic"`` or ``"aic"``.
 
         Returns:
             The skill; ``skill.fit_report`` says what was measured and chosen.
@@ -123,6 +129,12 @@ class Skill:
             raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
         duration = float(np.mean([len(x) for x in demos])) * dt
         eps = 0.4 / duration if eps is None else eps
+        report = {}
+        if isinstance(n_states, str):
+            if n_states not in CRITERIA:
+                raise ValueError(f"n_states must be an integer or one of {', '.join(CRITERIA)}, got {n_states!r}")
+            n_states, table = select_n_states(demos, candidates, criterion=n_states, **(hsmm_options or {}))
+            report["n_states_table"] = [{k: row[k] for k in ("n_states", "bic", "aic") if k in row} for row in table]
         hsmm = GaussianHSMM(n_states, **(hsmm_options or {})).fit(demos)
         velocities = [np.gradient(x, dt, axis=0) if len(x) > 1 else np.zeros_like(x) for x in demos]
         weights = [hsmm.predict_proba(x) for x in demos]
@@ -130,7 +142,7 @@ class Skill:
         start = np.mean([x[0] for x in demos], axis=0)
         n_steps = int(round(np.mean([len(x) for x in demos])))
         span = float(np.linalg.norm(np.ptp(np.vstack(demos), axis=0)))
-        report = {"eps": eps, "formulation": formulation, "requested": stability, "attractors": attractors}
+        report.update(eps=eps, formulation=formulation, requested=stability, attractors=attractors, n_states=n_states)
 
         def make(kind):
             if kind == "certified":

@@ -101,7 +101,7 @@ def evaluate_shape(args) -> dict:
     mean_speed = float(np.mean([np.mean(np.linalg.norm(np.diff(x, axis=0), axis=1)) / dt for x in demos]))
     new_goal = skill.goal + GOAL_SHIFT * span_vec
     moved = skill.with_goal(new_goal)
-    out = {"shape": shape, "learn_seconds": learn_s, "stability": skill.stability,
+    out = {"shape": shape, "learn_seconds": learn_s, "stability": skill.stability, "n_states": skill.n_states,
            "fit_report": {k: v for k, v in skill.fit_report.items() if k != "seconds"},
            "em_iterations": int(skill.hsmm.n_iter_), "em_converged": bool(skill.hsmm.converged_),
            "certificate": None, "mechanisms": {}}
@@ -198,14 +198,14 @@ def print_report(results, summary):
           f"{lr['em_converged']}/{len(results)} shapes (median {lr['em_iterations_median']:.0f} iterations); "
           f"certified {len(lr['certified_shapes'])} shapes, certificate verified on {lr['certificates_verified']}; "
           f"a common quadratic V exists for: {', '.join(lr['lyapunov_exists']) or 'none'}")
-    print(f"\n{'shape':17s} {'stability':10s} {'viol':>5s} {'cert/via RMSE':>14s} {'EM it':>5s} {'learn s':>7s} "
+    print(f"\n{'shape':17s} {'K':>3s} {'stability':10s} {'viol':>5s} {'cert/via RMSE':>14s} {'EM it':>5s} {'learn s':>7s} "
           f"{'gmm':>6s} {'hsmm':>6s} {'thsmm':>6s} {'dmp':>6s}")
     for r in results:
         rep = r["fit_report"]
         tr = rep.get("training_rmse", {})
         cv = f"{tr.get('certified', np.nan):6.2f}/{tr.get('via_points', np.nan):<6.2f}" if tr else ""
         m = r["mechanisms"]
-        print(f"{r['shape']:17s} {r['stability']:10s} {rep.get('violation_fraction', np.nan):5.3f} {cv:>14s} "
+        print(f"{r['shape']:17s} {r['n_states']:3d} {r['stability']:10s} {rep.get('violation_fraction', np.nan):5.3f} {cv:>14s} "
               f"{r['em_iterations']:5d} {r['learn_seconds']:7.2f} {m['gmm']['rmse']:6.2f} {m['hsmm']['rmse']:6.2f} "
               f"{m['thsmm']['rmse']:6.2f} {m['dmp']['rmse']:6.2f}")
 
@@ -213,7 +213,7 @@ def print_report(results, summary):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--shapes", help="comma-separated LASA shapes (default: all 30)")
-    parser.add_argument("--n-states", type=int, default=6, help="number of HSMM states K (default 6)")
+    parser.add_argument("--n-states", default="6", help="number of HSMM states K (default 6), or bic / aic")
     parser.add_argument("--stability", default="auto", choices=("auto", "certified", "via_points"),
                         help="stability formulation of Skill.fit (default auto)")
     parser.add_argument("--formulation", default="blended", choices=("blended", "per_state"),
@@ -226,7 +226,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     shapes = args.shapes.split(",") if args.shapes else lasa_shapes()
     fit_options = {"formulation": args.formulation, "auto_tolerance": args.auto_tolerance, "eps": args.eps}
-    jobs = [(s, args.n_states, args.stability, fit_options) for s in shapes]
+    n_states = args.n_states if args.n_states in ("bic", "aic") else int(args.n_states)
+    jobs = [(s, n_states, args.stability, fit_options) for s in shapes]
     t0 = time.perf_counter()
     if args.workers > 1:
         with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
