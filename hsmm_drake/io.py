@@ -66,7 +66,9 @@ from typing import Any
 import numpy as np
 
 from ._npz import ArchiveError, read_npz
-from .learning._checks import check_params, check_positive
+from .learning._checks import (DURATION_MEAN_MAX as _DURATION_MEAN_MAX, DURATION_VAR_RANGE as _DURATION_VAR_RANGE,
+                               MAX_ABS as _MAX_ABS, MAX_DIMS as _MAX_DIMS, MAX_DMAX as _MAX_DMAX,
+                               MAX_FILTER as _MAX_FILTER, MAX_STATES as _MAX_STATES, check_params, check_positive)
 from .learning._em import check_em_settings
 from .learning.hsmm import GaussianHSMM
 from .learning.stable_ds import _EIG_TOL_REL, LinearSystems, _validate_eps, contraction_rates, euler_norms
@@ -87,12 +89,8 @@ _SYSTEM_OPTIONAL = ("systems_goal", "systems_lyapunov", "systems_capture", "syst
 _OPTIONAL = ("mean_length", *_SYSTEM_OPTIONAL)
 _KNOWN = frozenset(_REQUIRED + _SYSTEM_KEYS + _OPTIONAL)
 _KNOWN_FILES = _KNOWN
-# Ranges a model's numbers must lie in (checked on saving and loading, before anything is built):
-# beyond them the filters' quadratic forms and duration pmfs overflow, or their memory explodes.
-_MAX_STATES, _MAX_DIMS = 10_000, 1_000
-_MAX_DMAX, _MAX_FILTER = 1_000_000, 10_000_000        # dmax, and K * dmax (the HSMM filter's size)
-_MAX_ABS = 1e100                                      # means, systems, goal
-_DURATION_MEAN_MAX, _DURATION_VAR_RANGE = 1e9, (1e-6, 1e18)
+# The ranges a model's numbers must lie in are those of from_params (learning/_checks.py), checked
+# here on saving and loading before anything is built.
 _HYPERPARAMETERS = ("dmax", "left_to_right", "reg", "reg_scale", "min_duration_var", "right_censored", "n_iter", "tol",
                     "params", "init_params")
 _LEARNED = ("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_", "dmax_")

@@ -25,6 +25,7 @@ from scipy.special import logsumexp
 
 from . import _clock_kernel, _kernels, _validate
 from .learning import GaussianHMM, GaussianHSMM, GaussianMixture
+from .learning._checks import MAX_FILTER as _MAX_FILTER
 from .learning.gaussian import GaussianSet
 
 MECHANISMS = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized", "timespace")
@@ -392,7 +393,6 @@ def _hmm_of(model, name):
     raise ValueError(f"the {name!r} weighting needs a GaussianHMM or GaussianHSMM, got {type(model).__name__}")
 
 
-_MAX_FILTER = 10_000_000          # K * dmax: the HSMM filter's size
 
 
 def _pmf(model, options):

@@ -4,6 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _validate
+from .._validate import NotFittedError
+
+# Ranges a model's numbers must lie in (checked by from_params and by model files, before anything is
+# built): beyond them the filters' quadratic forms and duration pmfs overflow, or their memory explodes.
+MAX_STATES, MAX_DIMS = 10_000, 1_000
+MAX_DMAX, MAX_FILTER = 1_000_000, 10_000_000     # dmax, and K * dmax (the HSMM filter's size)
+MAX_ABS = 1e100                                  # means, systems, goals
+DURATION_MEAN_MAX, DURATION_VAR_RANGE = 1e9, (1e-6, 1e18)
+
 
 def check_demonstrations(demos, n_states: int | None = None, n_dims: int | None = None) -> list[np.ndarray]:
     """Return the demonstrations as a list of finite float arrays of shape (N_m, D).
@@ -34,6 +44,8 @@ def check_demonstrations(demos, n_states: int | None = None, n_dims: int | None 
             raise ValueError(f"demonstration {m} has shape {x.shape}, expected (N_m, D){hint}")
         if x.shape[1] < 1:
             raise ValueError(f"demonstration {m} has no dimensions (shape {x.shape})")
+        if x.shape[0] < 1:
+            raise ValueError(f"demonstration {m} has no samples (shape {x.shape})")
         if not np.all(np.isfinite(x)):
             bad = np.argwhere(~np.isfinite(x))[0]
             raise ValueError(f"demonstration {m} contains NaN or inf (first at sample {bad[0]}, dimension {bad[1]})")
@@ -53,12 +65,22 @@ def check_demonstrations(demos, n_states: int | None = None, n_dims: int | None 
 
 
 def check_n_states(n_states) -> int:
-    if isinstance(n_states, bool) or not isinstance(n_states, (int, np.integer)) or n_states < 1:
+    if isinstance(n_states, (bool, np.bool_)) or not isinstance(n_states, (int, np.integer)) or n_states < 1:
         raise ValueError(f"n_states must be an integer >= 1, got {n_states!r}")
+    if n_states > MAX_STATES:
+        raise ValueError(f"n_states must be <= {MAX_STATES}, got {n_states}")
     return int(n_states)
 
 
+def check_fitted(model, attribute: str = "means_") -> None:
+    """NotFittedError naming the estimator when it has not been fitted (or built with from_params)."""
+    if not hasattr(model, attribute):
+        raise NotFittedError(f"this {type(model).__name__} is not fitted yet: call fit(demos) or from_params(...) first")
+
+
 def check_positive(name: str, value, allow_zero: bool = False) -> float:
+    if isinstance(value, (bool, np.bool_, str, bytes)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
     value = float(value)
     if not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
@@ -66,7 +88,19 @@ def check_positive(name: str, value, allow_zero: bool = False) -> float:
     return value
 
 
+def check_duration_parameters(means, variances, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian state durations (steps) in the ranges the duration pmfs stay finite in."""
+    means = _validate.array("duration_means", means, shape=(k,), low=0.0, high=DURATION_MEAN_MAX)
+    low, high = DURATION_VAR_RANGE
+    variances = _validate.array("duration_vars", variances, shape=(k,))
+    if variances.size and not (variances.min() >= low and variances.max() <= high):
+        raise ValueError(f"duration_vars must be positive, within [{low:g}, {high:g}] steps^2, got {variances.tolist()}")
+    return means.copy(), variances.copy()
+
+
 def check_params(name: str, letters: str, allowed: str) -> str:
+    if not isinstance(letters, str):
+        raise TypeError(f"{name} must be a string of letters from {allowed!r}, got {type(letters).__name__} {letters!r}")
     bad = sorted(set(letters) - set(allowed))
     if bad:
         raise ValueError(f"{name}={letters!r} has unknown letters {bad}; allowed: {allowed!r}")

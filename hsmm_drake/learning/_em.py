@@ -108,6 +108,8 @@ class EMEstimator:
         m positive entries counts m - 1 (zeros stay zero under EM: a left-right start or an HSMM's
         one-way transitions cost nothing); HSMM durations 2 per state (mean and variance).
         """
+        from ._checks import check_fitted
+        check_fitted(self)
         counts = self._free_parameters()
         return int(sum(counts[letter] for letter in self.params))
 
@@ -137,6 +139,8 @@ def free_probabilities(p: np.ndarray) -> int:
 def check_em_settings(n_iter, tol) -> tuple[int, float]:
     if isinstance(n_iter, bool) or not isinstance(n_iter, (int, np.integer)) or n_iter < 1:
         raise ValueError(f"n_iter must be an integer >= 1, got {n_iter!r}")
+    if isinstance(tol, (bool, np.bool_, str, bytes)) or not isinstance(tol, (int, float, np.integer, np.floating)):
+        raise TypeError(f"tol must be a number, got {type(tol).__name__} {tol!r}")
     tol = float(tol)
     if not np.isfinite(tol) or tol < 0:
         raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")

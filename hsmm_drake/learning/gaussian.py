@@ -51,6 +51,10 @@ def check_gaussians(means, covars) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"covars must have shape ({k}, {d}, {d}) to match means {means.shape}, got {covars.shape}")
     if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covars))):
         raise ValueError("means and covars must be finite")
+    if means.size and np.abs(means).max() > 1e100:
+        raise ValueError(f"means has entries beyond +-1e100 (max |value| {np.abs(means).max():.3g})")
+    if covars.size and not 1e-200 < np.abs(covars).max() < 1e200:
+        raise ValueError(f"covars have a magnitude of {np.abs(covars).max():.3g}, out of [1e-200, 1e200]")
     if not np.allclose(covars, np.swapaxes(covars, 1, 2), atol=1e-10 * max(1.0, np.abs(covars).max())):
         raise ValueError("covars must be symmetric")
     try:

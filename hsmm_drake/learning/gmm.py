@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import logsumexp
 
-from ._checks import check_demonstrations, check_log_densities, check_probability_vector
+from ._checks import check_demonstrations, check_fitted, check_log_densities, check_probability_vector
 from ._em import TOL, EMEstimator, free_probabilities
 from .gaussian import GaussianSet, check_gaussians, regularized_covariance
 from .hmm import initialize_gaussians
@@ -64,11 +64,13 @@ class GaussianMixture(EMEstimator):
 
     def score(self, demos) -> float:
         """Total log-likelihood of the demonstrations."""
+        check_fitted(self)
         demos = check_demonstrations(demos, n_dims=self.means_.shape[1])
         return float(sum(self._e_step(x)[1] for x in demos))
 
     def predict_proba(self, X) -> np.ndarray:
         """Component posteriors (N, K) of the samples (exact for any finite input: log space)."""
+        check_fitted(self)
         X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
         return self._e_step(X)[0]
 
@@ -77,6 +79,7 @@ class GaussianMixture(EMEstimator):
 
     @property
     def gaussians(self) -> GaussianSet:
+        check_fitted(self)
         return GaussianSet(self.means_, self.covars_)
 
     # -- EM -----------------------------------------------------------------------------------

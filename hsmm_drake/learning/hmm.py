@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _kernels
-from ._checks import check_demonstrations, check_log_densities, check_probability_vector, check_transmat
+from .. import _validate
+from ._checks import check_demonstrations, check_fitted, check_log_densities, check_probability_vector, check_transmat
 from ._em import TOL, EMEstimator, free_probabilities
 from .gaussian import GaussianSet, check_gaussians, regularized_covariance
 from .init import left_to_right_transmat, mean_bin_length, time_bin_gaussians
@@ -126,6 +127,7 @@ class GaussianHMM(EMEstimator):
 
     @property
     def gaussians(self) -> GaussianSet:
+        check_fitted(self)
         return GaussianSet(self.means_, self.covars_)
 
     # -- public API ---------------------------------------------------------------------------
@@ -144,12 +146,14 @@ class GaussianHMM(EMEstimator):
 
     def score(self, demos) -> float:
         """Total log-likelihood of the demonstrations."""
+        check_fitted(self)
         demos = check_demonstrations(demos, n_dims=self.means_.shape[1])
         g = self.gaussians
         return float(sum(self._forward_backward(g.log_pdf(x))[2] for x in demos))
 
     def predict_proba(self, X) -> np.ndarray:
         """Smoothed state posteriors (N, K) of one sequence (exact for any finite input)."""
+        check_fitted(self)
         X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
         return self._forward_backward(self.gaussians.log_pdf(X))[0]
 
@@ -165,6 +169,8 @@ class GaussianHMM(EMEstimator):
 
     def sample(self, n_samples: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
         """Draw one sequence: observations (n_samples, D) and states (n_samples,)."""
+        check_fitted(self)
+        n_samples = _validate.integer("n_samples", n_samples, low=1, high=100_000_000)
         rng = np.random.default_rng(random_state)
         states = np.empty(n_samples, dtype=int)
         s = rng.choice(self.n_states, p=self.startprob_)

@@ -18,9 +18,9 @@ import warnings
 import numpy as np
 from scipy.optimize import minimize
 
-from .. import _kernels
-from ._checks import (check_demonstrations, check_log_densities, check_positive, check_probability_vector,
-                      check_transmat)
+from .. import _kernels, _validate
+from ._checks import (MAX_DMAX, MAX_FILTER, check_demonstrations, check_duration_parameters, check_fitted,
+                      check_log_densities, check_positive, check_probability_vector, check_transmat)
 from ._em import TOL, EMEstimator, free_probabilities
 from ._estep_numpy import forward_backward_numpy
 from .gaussian import GaussianSet, check_gaussians
@@ -171,18 +171,19 @@ class GaussianHSMM(EMEstimator):
         model.startprob_ = check_probability_vector("startprob", startprob, k)
         model.transmat_ = check_transmat(transmat, k, zero_diagonal=True)
         model.means_, model.covars_ = means.copy(), covars.copy()
-        model.duration_means_ = _check_duration("duration_means", duration_means, k, positive=False)
-        model.duration_vars_ = _check_duration("duration_vars", duration_vars, k, positive=True)
+        model.duration_means_, model.duration_vars_ = check_duration_parameters(duration_means, duration_vars, k)
         model.dmax_ = int(dmax)
         return model
 
     # -- derived quantities -------------------------------------------------------------------
     @property
     def gaussians(self) -> GaussianSet:
+        check_fitted(self)
         return GaussianSet(self.means_, self.covars_)
 
     def duration_pmf(self, dmax: int | None = None, scale: float = 1.0) -> np.ndarray:
         """(K, dmax) duration probabilities; ``scale`` converts the learned steps to other steps."""
+        check_fitted(self)
         return gaussian_duration_pmf(self.duration_means_, self.duration_vars_, dmax or self.dmax_, scale)
 
     @property
@@ -191,7 +192,10 @@ class GaussianHSMM(EMEstimator):
 
     def expected_length(self) -> float:
         """Expected number of steps from the start to the end of a terminal state's segment."""
+        check_fitted(self)
         k = self.n_states
+        if len(self.terminal_states) == 0:
+            raise ValueError("the expected length is undefined: the HSMM has no terminal state (a zero transmat row)")
         visits = np.linalg.solve((np.eye(k) - self.transmat_).T, self.startprob_)
         return float(visits @ self.duration_means_)
 
@@ -201,6 +205,7 @@ class GaussianHSMM(EMEstimator):
         a_ii = 1 - 1/mu_i and a_ij = (1/mu_i) a_ij^HSMM; a terminal state becomes absorbing. This is
         how the HMM and tHMM weightings share the HSMM's output Gaussians and timing.
         """
+        check_fitted(self)
         leave = 1.0 / np.maximum(self.duration_means_, 1.0)
         a = leave[:, None] * self.transmat_
         terminal = self.transmat_.sum(axis=1) == 0
@@ -230,11 +235,13 @@ class GaussianHSMM(EMEstimator):
 
     def score(self, demos) -> float:
         """Total log-likelihood of the demonstrations."""
+        check_fitted(self)
         demos = check_demonstrations(demos, n_dims=self.means_.shape[1])
         return self._e_step(demos)[1]
 
     def predict_proba(self, X) -> np.ndarray:
         """Smoothed state posteriors (N, K) of one sequence (exact for any finite input)."""
+        check_fitted(self)
         X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
         return self._sequence_stats(self.gaussians.log_pdf(X), DurationTables(self.duration_pmf()))["gamma"]
 
@@ -248,6 +255,9 @@ class GaussianHSMM(EMEstimator):
         With ``n_samples=None`` the sequence runs until the segment of a terminal state ends;
         otherwise it is cut at n_samples (a terminal state then renews its segment).
         """
+        check_fitted(self)
+        if n_samples is not None:
+            n_samples = _validate.integer("n_samples", n_samples, low=1, high=100_000_000)
         rng = np.random.default_rng(random_state)
         if n_samples is None and len(self.terminal_states) == 0:
             raise ValueError("n_samples=None needs a terminal state (a zero transmat row)")
@@ -274,6 +284,8 @@ class GaussianHSMM(EMEstimator):
         if self.dmax is not None and (isinstance(self.dmax, bool) or not isinstance(self.dmax, (int, np.integer))
                                       or self.dmax < 1):
             raise ValueError(f"dmax must be an integer >= 1 or None, got {self.dmax!r}")
+        if self.dmax is not None and (self.dmax > MAX_DMAX or self.n_states * self.dmax > MAX_FILTER):
+            raise ValueError(f"dmax must be <= {MAX_DMAX} with n_states * dmax <= {MAX_FILTER}, got {self.dmax}")
 
     def _initialize(self, demos, k):
         initialize_gaussians_and_start(self, demos, k)
@@ -358,8 +370,3 @@ def fit_duration(counts, old_mean, old_var, min_var):
     return old_mean, old_var
 
 
-def _check_duration(name, values, k, positive):
-    v = np.asarray(values, dtype=float)
-    if v.shape != (k,) or not np.all(np.isfinite(v)) or np.any(v <= 0 if positive else v < 0):
-        raise ValueError(f"{name} must be {k} finite {'positive' if positive else 'non-negative'} numbers, got {values!r}")
-    return v.copy()

@@ -19,6 +19,9 @@ matrix incl. rotor inertia):
     N^T    = I - J^T (Lambda J M^-1),  Lambda = (J M^-1 J^T)^-1   (dynamically consistent)
     tau    = -tau_g(q) + C(q, v) v + J^T [T; F] + N^T tau_0 - d_j * v,
     tau    = clip(tau, -tau_max, tau_max)             effort limits of the plant's actuators
+    tau_i  = (1 - s_i) tau_i - s_i sign(v_i) tau_max,i   speed governor, s_i = clip((|v_i| / vmax_i - a)
+                                                      / (b - a), 0, 1): between a and b of its velocity
+                                                      limit a joint is braked, at b with all its effort
 
 With zero gains (``CompliantControllerConfig.gravity_compensation_only()``) the output is the
 gravity compensation alone: the arm floats and can be guided by hand (kinesthetic teaching).
@@ -41,6 +44,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from hsmm_drake import _validate
 from hsmm_drake.models import find_frame
 from hsmm_drake.systems._control_law import compliant_torque
 
@@ -57,8 +61,11 @@ class CompliantControllerConfig:
     """tau (s) of the low pass on the numerical derivative; 0 disables the filter."""
     max_acceleration: float = 4.0
     """Bound (m/s^2) on the norm of the differentiated feed-forward acceleration."""
-    max_force: float = 25.0
-    """Bound (N) on the norm of F, so that a hand pushing with more than this stops the arm."""
+    max_force: float = 21.0
+    """Bound (N) on the norm of F, so that a hand pushing with more than this stops the arm. With
+    the orientation, posture and damping terms on top, holding the arm still takes at most 30 N
+    once the hand has caught it (tests/benchmarks/bench_soak.py: 28-29 N under every weighting;
+    25 N here gave 32 N)."""
     orientation_stiffness: float = 6.0
     """k_R (N m / rad) of the soft orientation hold."""
     orientation_damping: float = 0.15
@@ -70,6 +77,10 @@ class CompliantControllerConfig:
     joint_damping: list[float] = field(
         default_factory=lambda: [0.2, 0.2, 0.1, 0.1, 0.02, 0.02, 0.002])
     """d_j (N m s / rad), one per joint, on top of the physical joint friction."""
+    speed_governor: list[float] = field(default_factory=lambda: [0.6, 0.8])
+    """[a, b]: fractions of each joint's velocity limit between which the governor brakes it
+    (at b with the joint's full effort, whatever the law asks); empty: no governor. A push of
+    60 N drove joints to 3x their limits without it; a real WAM faults beyond its limits."""
     compensate_gravity: bool = True
     """Add -tau_g(q) (switch off only to show what the compensation does)."""
     compensate_coriolis: bool = True
@@ -89,6 +100,24 @@ class CompliantControllerConfig:
     def with_changes(self, **changes) -> "CompliantControllerConfig":
         """A copy with some fields replaced."""
         return replace(self, **changes)
+
+
+def check_controller_config(c: CompliantControllerConfig, n: int) -> None:
+    """Every gain finite and in range, every list of the right length (errors name the field)."""
+    for name in ("virtual_mass", "velocity_gain", "max_acceleration", "max_force", "acceleration_filter_time",
+                 "orientation_stiffness", "orientation_damping", "posture_stiffness", "posture_damping"):
+        _validate.real(name, getattr(c, name), low=0.0)
+    for name in ("compensate_gravity", "compensate_coriolis"):
+        _validate.flag(name, getattr(c, name))
+    for name, size in (("joint_damping", n), ("nominal_posture", n), ("desired_orientation_rpy", 3),
+                       ("speed_governor", 2)):
+        values = getattr(c, name)
+        if len(values):
+            _validate.array(name, values, shape=(size,), low=0.0 if name == "joint_damping" else None)
+    if len(c.speed_governor):
+        low, high = (float(v) for v in c.speed_governor)
+        if not 0.0 < low < high <= 1.0:
+            raise ValueError(f"speed_governor must be [a, b] with 0 < a < b <= 1, got {list(c.speed_governor)}")
 
 
 class _Kinematics:
@@ -135,8 +164,7 @@ class CartesianCompliantController(LeafSystem):
         super().__init__()
         self._config = config = config or CompliantControllerConfig()
         self._check_plant(controller_plant)
-        if not control_period > 0:
-            raise ValueError(f"control_period must be positive, got {control_period}")
+        control_period = _validate.real("control_period", control_period, low=0.0, low_open=True, high=1.0)
         self._plant = controller_plant
         self._frame = (end_effector_frame if isinstance(end_effector_frame, Frame)
                        else find_frame(controller_plant, end_effector_frame))
@@ -149,6 +177,10 @@ class CartesianCompliantController(LeafSystem):
         self._effort = controller_plant.GetEffortUpperLimits()
         if not np.all(np.isfinite(self._effort)):
             raise ValueError("controller_plant must give every actuator a finite effort limit")
+        self._speed_limit = controller_plant.GetVelocityUpperLimits()
+        if self._governor is not None and not np.all(np.isfinite(self._speed_limit) & (self._speed_limit > 0)):
+            raise ValueError("the speed governor needs a finite positive velocity limit on every joint of "
+                             "controller_plant (or speed_governor=[])")
 
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._command_port = self.DeclareVectorInputPort("velocity_command", 3)
@@ -190,27 +222,18 @@ class CartesianCompliantController(LeafSystem):
                 f"nq={nq}, nv={nv}, nu={nu}")
 
     def _set_gains(self, c: CompliantControllerConfig, n: int) -> None:
-        if min(c.virtual_mass, c.velocity_gain, c.max_acceleration, c.max_force) < 0:
-            raise ValueError(
-                "virtual_mass, velocity_gain, max_acceleration and max_force must be >= 0")
-        if c.acceleration_filter_time < 0:
-            raise ValueError("acceleration_filter_time must be >= 0")
+        check_controller_config(c, n)
         self._beta = self._h / (c.acceleration_filter_time + self._h)
         self._damping = np.zeros(n)
         if c.joint_damping:
-            if len(c.joint_damping) != n:
-                raise ValueError(f"joint_damping needs {n} values, got {len(c.joint_damping)}")
             self._damping = np.asarray(c.joint_damping, dtype=float)
         self._q0 = None
         if c.nominal_posture:
-            if len(c.nominal_posture) != n:
-                raise ValueError(f"nominal_posture needs {n} values, got {len(c.nominal_posture)}")
             self._q0 = np.asarray(c.nominal_posture, dtype=float)
         self._R_d = None
         if c.desired_orientation_rpy:
-            if len(c.desired_orientation_rpy) != 3:
-                raise ValueError("desired_orientation_rpy needs 3 values (roll, pitch, yaw)")
             self._R_d = RollPitchYaw(c.desired_orientation_rpy).ToRotationMatrix().matrix()
+        self._governor = tuple(float(v) for v in c.speed_governor) if c.speed_governor else None
         self._use_null_space = c.posture_stiffness > 0 or c.posture_damping > 0
         use_orientation = c.orientation_stiffness > 0 or c.orientation_damping > 0
         self._gains = np.array([c.virtual_mass, c.velocity_gain, c.max_force,
@@ -332,8 +355,16 @@ class CartesianCompliantController(LeafSystem):
 
     def _torque(self, kin: _Kinematics, u, a_ff, R_d, q0) -> np.ndarray:
         """The control law of the module docstring, saturated at the effort limits."""
+        if not math.isfinite(u[0] + u[1] + u[2]):
+            raise ValueError(f"CartesianCompliantController: input 'velocity_command' is not finite: {u}")
         try:
-            return compliant_torque(kin.J, kin.M, kin.tau_feedforward, kin.R, R_d, kin.q, q0,
-                                    kin.v, u, a_ff, self._gains, self._effort)
+            tau = compliant_torque(kin.J, kin.M, kin.tau_feedforward, kin.R, R_d, kin.q, q0,
+                                   kin.v, u, a_ff, self._gains, self._effort)
         except ValueError as err:       # a mass matrix that is not positive definite
             raise RuntimeError(f"CartesianCompliantController: {err}") from None
+        if self._governor is not None:
+            low, high = self._governor
+            s = np.clip((np.abs(kin.v) / self._speed_limit - low) / (high - low), 0.0, 1.0)
+            if s.any():
+                tau = (1.0 - s) * tau - s * np.sign(kin.v) * self._effort
+        return tau
