@@ -54,7 +54,9 @@ from pydrake.multibody.tree import (ForceElementIndex, Frame, LinearBushingRollP
 from pydrake.systems.framework import Diagram, DiagramBuilder, System
 
 from hsmm_drake.models import WAM_ON_TABLE_URL, add_package, find_frame, make_parser, resolve_url
-from hsmm_drake.systems.controller import CartesianCompliantController, CompliantControllerConfig
+from hsmm_drake import _validate
+from hsmm_drake.systems.controller import (CartesianCompliantController, CompliantControllerConfig,
+                                           check_controller_config)
 from hsmm_drake.systems.perturbation import (PerturbationConfig, PerturbationForceSource,
                                              validate_perturbations)
 
@@ -124,10 +126,12 @@ def load_wam_scenario(filename: str | None = None, *, data: str | None = None,
 
 def check_scenario(scenario: WamScenario) -> None:
     """Raises ValueError naming the first bad field of ``scenario`` that needs no plant."""
-    if not scenario.control_period > 0:
-        raise ValueError(f"control_period must be positive, got {scenario.control_period}")
-    if not scenario.visualization_period > 0:
-        raise ValueError("visualization_period must be positive")
+    _validate.real("control_period", scenario.control_period, low=0.0, low_open=True, high=1.0)
+    _validate.real("visualization_period", scenario.visualization_period, low=0.0, low_open=True)
+    _validate.real("plant_config.time_step", scenario.plant_config.time_step, low=0.0)
+    if scenario.initial_positions:
+        _validate.array("initial_positions", scenario.initial_positions, ndim=1)
+    check_controller_config(scenario.controller, None)
     validate_perturbations(scenario.perturbations)
     for i, g in enumerate(scenario.grasps):
         if not g.object:
@@ -141,6 +145,13 @@ def check_scenario(scenario: WamScenario) -> None:
             raise ValueError(f"{name} needs 3 values (x, y, z), got {value}")
     if bool(scenario.camera_position) != bool(scenario.camera_target):
         raise ValueError("give both camera_position and camera_target, or neither")
+
+
+def _arm_position_slice(plant: MultibodyPlant, arm) -> np.ndarray:
+    """The indices of the arm's positions in the plant's position vector."""
+    return np.concatenate([np.arange(plant.get_joint(j).position_start(),
+                                     plant.get_joint(j).position_start() + plant.get_joint(j).num_positions())
+                           for j in plant.GetJointIndices(arm)]).astype(int)
 
 
 def scene_directives(scenario: WamScenario) -> list[ModelDirective]:
@@ -229,7 +240,15 @@ def add_scene_models(scenario: WamScenario, plant: MultibodyPlant,
         if len(scenario.initial_positions) != plant.num_positions(arm):
             raise ValueError(f"initial_positions needs {plant.num_positions(arm)} values, got "
                              f"{len(scenario.initial_positions)}")
-        plant.SetDefaultPositions(arm, scenario.initial_positions)
+        q = np.asarray(scenario.initial_positions, dtype=float)
+        low = plant.GetPositionLowerLimits()[_arm_position_slice(plant, arm)]
+        high = plant.GetPositionUpperLimits()[_arm_position_slice(plant, arm)]
+        outside = np.flatnonzero((q < low) | (q > high))
+        if outside.size:
+            i = int(outside[0])
+            raise ValueError(f"initial_positions[{i}] = {q[i]:g} rad is outside joint {i + 1}'s limits "
+                             f"[{low[i]:g}, {high[i]:g}]")
+        plant.SetDefaultPositions(arm, q)
     return directives
 
 

@@ -102,8 +102,9 @@ class CompliantControllerConfig:
         return replace(self, **changes)
 
 
-def check_controller_config(c: CompliantControllerConfig, n: int) -> None:
-    """Every gain finite and in range, every list of the right length (errors name the field)."""
+def check_controller_config(c: CompliantControllerConfig, n: int | None) -> None:
+    """Every gain finite and in range, every list of the right length (errors name the field;
+    ``n`` None: the joint count is not known yet and per-joint lists are checked for values only)."""
     for name in ("virtual_mass", "velocity_gain", "max_acceleration", "max_force", "acceleration_filter_time",
                  "orientation_stiffness", "orientation_damping", "posture_stiffness", "posture_damping"):
         _validate.real(name, getattr(c, name), low=0.0)
@@ -113,7 +114,8 @@ def check_controller_config(c: CompliantControllerConfig, n: int) -> None:
                        ("speed_governor", 2)):
         values = getattr(c, name)
         if len(values):
-            _validate.array(name, values, shape=(size,), low=0.0 if name == "joint_damping" else None)
+            _validate.array(name, values, shape=(size,) if size is not None else None, ndim=1,
+                            low=0.0 if name == "joint_damping" else None)
     if len(c.speed_governor):
         low, high = (float(v) for v in c.speed_governor)
         if not 0.0 < low < high <= 1.0:

@@ -58,13 +58,20 @@ def validate_perturbations(perturbations: Sequence[PerturbationConfig]) -> None:
         name = f"perturbation {i} ({p.kind!r})"
         if p.kind not in KINDS:
             raise ValueError(f"{name}: unknown kind, expected one of {KINDS}")
+        for field_name in ("start", "duration", "stiffness", "damping", "magnitude"):
+            value = getattr(p, field_name)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise TypeError(f"{name}: {field_name} must be a number, got {type(value).__name__} {value!r}")
+            if not np.isfinite(value):
+                raise ValueError(f"{name}: {field_name} must be finite, got {value!r}")
         if not (np.isfinite(p.start) and p.start >= 0):
             raise ValueError(f"{name}: start must be a finite time >= 0, got {p.start}")
         if not (np.isfinite(p.duration) and p.duration > 0):
             raise ValueError(f"{name}: duration must be finite and > 0, got {p.duration}")
         if p.kind == "hold":
-            if not (p.stiffness > 0 and p.damping >= 0):
-                raise ValueError(f"{name}: needs stiffness > 0 and damping >= 0")
+            if not (np.isfinite(p.stiffness) and np.isfinite(p.damping) and p.stiffness > 0 and p.damping >= 0):
+                raise ValueError(f"{name}: needs a finite stiffness > 0 and a finite damping >= 0, got "
+                                 f"stiffness {p.stiffness!r}, damping {p.damping!r}")
             holds.append((p.start, p.end, i))
         else:
             d = np.asarray(p.direction, dtype=float)
