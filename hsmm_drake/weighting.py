@@ -140,7 +140,12 @@ class TimeWeighting(Weighting):
 
     def advance(self, state, x):
         n = state[0] + 1.0
-        return np.array([n]), _kernels.softmax(-0.5 * ((n - self.centres) / self.sigma) ** 2)
+        with np.errstate(over="ignore"):
+            u = -0.5 * ((n - self.centres) / self.sigma) ** 2
+        if not np.max(u) > -np.inf:              # a kernel so narrow that every weight underflows
+            u = -np.abs(n - self.centres)
+            u = np.where(u == u.max(), 0.0, -np.inf)
+        return np.array([n]), _kernels.softmax(u)
 
 
 class GMMWeighting(Weighting):
@@ -397,7 +402,7 @@ def _hmm_of(model, name):
 
 def _pmf(model, options):
     dmax = options.pop("dmax", None)
-    scale = _validate.real("duration_scale", options.pop("duration_scale", 1.0), low=0.0, low_open=True, high=1e6)
+    scale = _validate.real("duration_scale", options.pop("duration_scale", 1.0), low=1e-6, high=1e6)
     if dmax is not None:
         dmax = _validate.integer("dmax", dmax, low=1)
     else:
@@ -442,8 +447,7 @@ def make_weighting(name: str, model, **options) -> Weighting:
     gaussians = model.gaussians
     if name == "time":
         n_steps = options.pop("n_steps", None)
-        n_steps = _default_n_steps(model) if n_steps is None else _validate.real("n_steps", n_steps, low=0.0,
-                                                                                  low_open=True)
+        n_steps = _default_n_steps(model) if n_steps is None else _validate.real("n_steps", n_steps, low=1.0)
         sigma = options.pop("sigma", None)
         sigma = None if sigma is None else _validate.real("sigma", sigma, low=0.0, low_open=True)
         w = TimeWeighting(model.n_states, gaussians.n_dims, n_steps, sigma)
