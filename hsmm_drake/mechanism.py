@@ -19,13 +19,13 @@ CORNERS = {(1.0, 0.0): "gmm", (1.0, 1.0): "hsmm", (0.0, 1.0): "thsmm"}
 """(w1, w2) of eq. (6) -> the mechanism it equals (the paper, Sec. II-D)."""
 
 LABELS = {"time": "TIME", "gmm": "GMM", "hmm": "HMM", "thmm": "tHMM", "hsmm": "HSMM",
-          "thsmm": "tHSMM", "generalized": "generalized"}
+          "thsmm": "tHSMM", "generalized": "generalized", "timespace": "time-space knob"}
 """How the paper writes each mechanism."""
 
 EQUATIONS = {"time": "eq. 2", "gmm": "eq. 3", "hmm": "eq. 4", "thmm": "Sec. II-B",
-             "hsmm": "eq. 5", "thsmm": "Sec. II-C", "generalized": "eq. 6"}
+             "hsmm": "eq. 5", "thsmm": "Sec. II-C", "generalized": "eq. 6", "timespace": "the knob"}
 
-_NUMERIC = {"w1", "w2", "sigma", "n_steps", "duration_scale", "dmax"}
+_NUMERIC = {"w1", "w2", "sigma", "n_steps", "duration_scale", "dmax", "time"}
 
 
 def _number(text: str) -> float:
@@ -42,6 +42,12 @@ def _short(x: float) -> str:
     return f"{x:g}"
 
 
+def _option_text(value) -> str:
+    if isinstance(value, tuple):
+        return "/".join(_short(float(x)) for x in value)
+    return _short(value) if isinstance(value, float) else str(value)
+
+
 @dataclass(frozen=True)
 class WeightingChoice:
     """A weighting mechanism (a name of :data:`hsmm_drake.weighting.MECHANISMS`) and its options."""
@@ -54,6 +60,15 @@ class WeightingChoice:
             raise ValueError(f"unknown weighting {self.name!r}; valid: {', '.join(MECHANISMS)} "
                              "or w1=..,w2=..")
         opts = dict(self.options)
+        if self.name == "timespace":
+            if "time" not in opts:
+                raise ValueError("the time-space knob needs time=lam (timespace:time=0.7, or one value per "
+                                 "state separated by '/')")
+            values = opts["time"] if isinstance(opts["time"], (tuple, list)) else (opts["time"],)
+            if not all(0.0 <= float(v) <= 1.0 for v in values):
+                raise ValueError(f"time must lie in [0, 1], got {opts['time']}")
+            if isinstance(opts["time"], list):
+                opts["time"] = tuple(opts["time"])
         if self.name == "generalized":
             for key in ("w1", "w2"):
                 if key not in opts:
@@ -94,7 +109,10 @@ class WeightingChoice:
             if not sep:
                 raise ValueError(f"weighting option {item!r} is not key=value (in {text!r})")
             key = key.strip()
-            options[key] = _number(value) if key in _NUMERIC else value.strip()
+            if key == "time" and "/" in value:          # one value per state: time=0/0/0.5/1/1
+                options[key] = tuple(_number(v) for v in value.split("/"))
+            else:
+                options[key] = _number(value) if key in _NUMERIC else value.strip()
         name = name.strip().lower()
         if name == "generalized" and {"w1", "w2"} <= set(options):
             return cls.generalized(options.pop("w1"), options.pop("w2"), **options)
@@ -115,14 +133,14 @@ class WeightingChoice:
     @property
     def key(self) -> str:
         """A short identifier for file names and JSON keys (``thsmm``, ``generalized_w1=0.3_w2=1``)."""
-        extra = [f"{k}={_short(v) if isinstance(v, float) else v}" for k, v in self.options]
+        extra = [f"{k}={_option_text(v)}" for k, v in self.options]
         return "_".join([self.name] + extra)
 
     @property
     def label(self) -> str:
         """As the paper writes it, with (w1, w2) where the choice has them: ``tHSMM (w1=0, w2=1)``."""
         pair = self.weights_pair
-        other = [f"{k}={v}" for k, v in self.options if k not in ("w1", "w2")]
+        other = [f"{k}={_option_text(v)}" for k, v in self.options if k not in ("w1", "w2")]
         inside = ([f"w1={_short(pair[0])}", f"w2={_short(pair[1])}"] if pair else []) + other
         return LABELS[self.name] + (f" ({', '.join(inside)})" if inside else "")
 
@@ -132,6 +150,8 @@ class WeightingChoice:
         options = dict(self.options)
         if form is not None and self.name in ("hsmm", "thsmm", "generalized"):
             options.setdefault("form", form)
+        if isinstance(options.get("time"), tuple):
+            options["time"] = list(options["time"])
         return skill.weighting(self.name, **options)
 
     def __str__(self) -> str:

@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.multibody.parsing import AddDirectives, ModelDirective
 
 from ..systems.button_monitor import ButtonMonitor
-from ..systems.teacher import TeacherPath
+from ..systems.teacher import TeacherHold, TeacherPath
 from .robot_task import HoldJob, RobotTask, RunResult, TaskConfig
 from .station import WamScenario
 
@@ -133,6 +133,13 @@ class MelodyTask(RobotTask):
     @property
     def run_duration(self) -> float:
         return self.config.task_duration + 4.0
+
+    def teacher_hold(self) -> TeacherHold:
+        """The teacher's hand held the default hold's while after leaving white; the melody's
+        teacher then catches up with the rhythm (the skip the paper wants of its robot)."""
+        c = self.config
+        leave_white = c.first_time + 3 * c.press_time
+        return TeacherHold(start=leave_white + c.hold_after_white, duration=c.hold_duration, recover="catch_up")
 
     def add_monitors(self, builder, station) -> dict:
         from .station import plant_of

@@ -48,7 +48,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from ..models import WAM_ON_TABLE_URL, resolve_url
 from ..railway import (COUPLING_FRAME, DEFAULT_TRACK, MODEL_NAME, RAILWAY_SCENE_URL, RailwayTrack)
-from ..systems.teacher import TeacherPath
+from ..systems.teacher import TeacherHold, TeacherPath
 from ..systems.track_monitor import TrackMonitor
 from .robot_task import HoldJob, RobotTask, RunResult, TaskConfig
 from .station import GraspConfig, WamScenario, grasps_of, plant_of, scene_directives, visualizer_of
@@ -276,6 +276,13 @@ class RailwayTask(RobotTask):
     @property
     def run_duration(self) -> float:
         return self.config.run_duration
+
+    def teacher_hold(self) -> TeacherHold:
+        """The teacher's hand held as the car enters the first curve (the default hold's place);
+        the railway's teacher then resumes along the track, late by the hold."""
+        c = self.config
+        s, t = c.arc_times(track().length)
+        return TeacherHold(start=float(np.interp(c.hold_s, s, t)), duration=c.hold_duration, recover="resume")
 
     def add_monitors(self, builder, station, log_period: float = 0.01) -> dict:
         """The :class:`TrackMonitor` (it reads the plant's state and the grasp) and a log of the

@@ -158,6 +158,11 @@ class RobotTask:
     def teacher(self) -> KinestheticTeacher:
         return KinestheticTeacher(self.teacher_path(), seed=self.config.seed)
 
+    def teacher_hold(self):
+        """A :class:`~hsmm_drake.systems.teacher.TeacherHold`: where a held demonstration is held
+        and how its teacher recovers (what the task wants after a perturbation)."""
+        raise NotImplementedError
+
     @classmethod
     def spec(cls) -> str:
         """``module:Class``, how a sweep worker finds the task again."""
@@ -175,6 +180,32 @@ def task_from_spec(spec: str, config: dict) -> RobotTask:
 def record_demonstrations(task: RobotTask, progress=None) -> Demonstrations:
     """The task's kinesthetic demonstrations on the station: (list of (N_m, 3), period)."""
     return task.teacher().record(task.scenario(), task.config.n_demos, progress=progress)
+
+
+def held_demonstrations(task: RobotTask, n_demos: int = 1, hold=None, seed_offset: int = 1) -> Demonstrations:
+    """Kinesthetic demonstrations in which the teacher's hand is held and the teacher then shows
+    how the task recovers (:meth:`RobotTask.teacher_hold`: the melody catches up, the railway
+    resumes); the teacher's variation is seeded apart from the learning demonstrations'."""
+    teacher = task.teacher()
+    teacher.seed = None if teacher.seed is None else teacher.seed + seed_offset
+    return teacher.record(task.scenario(), n_demos, hold=hold or task.teacher_hold())
+
+
+def estimate_task_time_weight(task: RobotTask, skill: Skill, demos: Demonstrations | None = None,
+                              hold=None, per_state: bool = False):
+    """The time-space knob the held demonstrations ask for
+    (:func:`hsmm_drake.learning.estimate_time_weight` on the skill's kinematic reproduction,
+    at the skill's sample period), with the teacher's hold as recorded (a pause detector would
+    also find the button presses of the melody, which are part of the task). Returns
+    (estimate, the held demonstrations as learned)."""
+    from ..learning.time_weight import estimate_time_weight
+
+    hold = hold or task.teacher_hold()
+    demos = demos or held_demonstrations(task, hold=hold)
+    positions = [np.asarray(x, dtype=float)[::task.config.downsample] for x in demos.positions]
+    first = int(round(hold.start / skill.dt)) + 1
+    steps = [[(first, first + int(round(hold.duration / skill.dt)) - 1)] for _ in positions]
+    return estimate_time_weight(skill, positions, holds=steps, per_state=per_state), positions
 
 
 def learn_skill(demos: Demonstrations, n_states: int, downsample: int, reg: float = 1e-4,

@@ -14,7 +14,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from ..data import Demonstrations
 from ..systems.controller import CompliantControllerConfig
-from ..systems.teacher import GuidingHand, Reference, TeacherPath
+from ..systems.teacher import GuidingHand, HeldReference, Reference, TeacherHold, TeacherPath
 from .station import WamScenario, add_force_sources, end_effector_frame, make_wam_station, plant_of
 
 
@@ -49,11 +49,13 @@ class KinestheticTeacher:
         scale = 1.0 + p.timing_noise * np.clip(rng.standard_normal(len(durations)), -3, 3)
         return np.cumsum(durations * scale), points
 
-    def record(self, scenario: WamScenario, n_demos: int = 2, progress=None) -> Demonstrations:
+    def record(self, scenario: WamScenario, n_demos: int = 2, progress=None,
+               hold: TeacherHold | None = None) -> Demonstrations:
         """Runs ``n_demos`` demonstrations in the station of ``scenario`` (its perturbations are
         ignored, its grasps act: a held object moves with the arm). Returns the demonstrations,
         ``(positions, period)``: (N_m, 3) end-effector paths sampled every control period.
-        ``progress``: called with no argument after each demonstration."""
+        ``progress``: called with no argument after each demonstration. ``hold``: the teacher's
+        hand is held during each demonstration, which then shows how the task recovers."""
         if n_demos < 1:
             raise ValueError(f"n_demos must be >= 1, got {n_demos}")
         scenario = replace(scenario, perturbations=[],
@@ -77,9 +79,11 @@ class KinestheticTeacher:
             context = simulator.get_mutable_context()
             start = frame.CalcPoseInWorld(plant.GetMyContextFromRoot(context)).translation()
             reference = Reference(np.r_[0.0, times], np.vstack([start, points]))
+            if hold is not None:
+                reference = HeldReference(reference, hold)
             hand.set_reference(hand.GetMyMutableContextFromRoot(context), reference)
             simulator.Initialize()
-            simulator.AdvanceTo(times[-1] + self.path.rest)
+            simulator.AdvanceTo(reference.end_time + self.path.rest)
             recorded = log.FindLog(context)
             demos.append(recorded.data().T.copy())
             self.references_.append(reference.positions(recorded.sample_times()))

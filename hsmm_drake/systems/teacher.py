@@ -84,6 +84,68 @@ class Reference:
         return np.array([self.position(t) for t in times])
 
 
+RECOVERIES = ("catch_up", "resume")
+
+
+@dataclass
+class TeacherHold:
+    """Someone holds the teacher's hand for a while; then the teacher shows how the task recovers.
+
+    ``"resume"``: the teacher carries on from where the hand was stopped, the rest of the task
+    delayed by the hold (a train on its track). ``"catch_up"``: the teacher returns to the task's
+    schedule, moving within ``catch_up_time`` from where the hand was stopped to where the task
+    should be by then (a melody keeps its rhythm), skipping what lies between.
+    """
+
+    start: float
+    """Time (s) of the demonstration at which the hand is held."""
+    duration: float = 1.1
+    """How long (s) it is held (the paper's robot holds lasted 1.1 +- 0.1 s)."""
+    recover: str = "catch_up"
+    catch_up_time: float = 0.4
+    """catch_up: how long (s) the teacher takes to rejoin the schedule."""
+
+    def validate(self) -> None:
+        for name in ("start", "duration", "catch_up_time"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and value >= 0):
+                raise ValueError(f"TeacherHold.{name} must be a finite number >= 0, got {value!r}")
+        if self.duration <= 0:
+            raise ValueError(f"TeacherHold.duration must be > 0, got {self.duration!r}")
+        if self.recover not in RECOVERIES:
+            raise ValueError(f"TeacherHold.recover must be one of {RECOVERIES}, got {self.recover!r}")
+
+
+class HeldReference:
+    """A :class:`Reference` held still over [start, start + duration), then resumed or caught up."""
+
+    def __init__(self, reference: Reference, hold: TeacherHold):
+        hold.validate()
+        self._reference, self._hold = reference, hold
+        self.start_time = reference.start_time
+        self.end_time = reference.end_time + (hold.duration if hold.recover == "resume" else 0.0)
+
+    def position(self, t: float) -> np.ndarray:
+        ref, h = self._reference, self._hold
+        release = h.start + h.duration
+        if t < h.start:
+            return ref.position(t)
+        held = ref.position(h.start)
+        if t < release:
+            return held
+        if h.recover == "resume":
+            return ref.position(t - h.duration)
+        s = 1.0 if h.catch_up_time <= 0 else min(1.0, (t - release) / h.catch_up_time)
+        s = s * s * (3.0 - 2.0 * s)                        # smoothstep: at rest on both ends
+        return (1.0 - s) * held + s * ref.position(t)
+
+    def velocity(self, t: float, dt: float = 1e-4) -> np.ndarray:
+        return (self.position(t + dt) - self.position(t - dt)) / (2.0 * dt)
+
+    def positions(self, times) -> np.ndarray:
+        return np.array([self.position(t) for t in times])
+
+
 class GuidingHand(LeafSystem):
     """The teacher's hand on the end effector (a spatial-force source for the plant).
 
