@@ -248,7 +248,8 @@ def sweep_figure(sweep: dict, path, curves: list[dict] | None = None, hold=None)
         ax.set(xlabel=curves[0].get("xlabel", "knob"), title=title + unit)
         ax.legend(fontsize=8)
     held = f"iterations {hold[0]}-{hold[1]}" if hold else "the perturbation"
-    fig.suptitle(f"generalized weighting (eq. 6) with continuous w1, w2, held during {held}")
+    below = f"; below: {', '.join(c['label'] for c in curves)}" if curves else ""
+    fig.suptitle(f"held during {held}. Top: the generalized weighting (eq. 6) with continuous w1, w2{below}")
     fig.tight_layout()
     return save_figure(fig, path)
 

@@ -30,12 +30,15 @@ def add_arguments(parser) -> None:
                         help="the HSMM forward variable's form (default: occupancy)")
     add_weighting(parser, "the paper's six: " + ", ".join(DEFAULT_WEIGHTINGS))
     parser.add_argument("--grid", type=int, default=6, help="points per axis of the (w1, w2) sweep (default: 6; 0: none)")
+    parser.add_argument("--knob", type=int, default=11,
+                        help="values of the time-space knob swept beside eq. (6) (default: 11; 0: none)")
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
 
 
 def run(args) -> int:
     from ..recording import record_point_reproductions
-    from ..scenes.s_shape import SShapeConfig, evaluate, learn, run_sweep
+    from ..scenes.knob import per_state_example, per_state_figure
+    from ..scenes.s_shape import SShapeConfig, evaluate, learn, run_knob_sweep, run_sweep
     from ..plots import figure2, sweep_figure
 
     setup_logging(args.verbose)
@@ -64,10 +67,16 @@ def run(args) -> int:
     form_comparison = {config.form: {r["name"]: r["metrics"]["rmse_normal"] for r in results if "hsmm" in r["name"]},
                        other_form: {n: evaluate(skill, other, n)["metrics"]["rmse_normal"] for n in ("hsmm", "thsmm")}}
     sweep = run_sweep(skill, config, args.grid, progress=True) if args.grid >= 2 else None
+    knob = run_knob_sweep(skill, config, args.knob, progress=True) if args.knob >= 2 else None
 
     outputs = {"figure": figure2(skill, results, config, args.out / "fig2.png")}
     if sweep is not None:
-        outputs["sweep"] = sweep_figure(sweep, args.out / "sweep.png", hold=config.hold)
+        curves = [] if knob is None else [{"label": "time-space knob", "x": knob["time"],
+                                           "xlabel": "time = lam (0: GMM, 1: tHSMM)", **knob}]
+        outputs["sweep"] = sweep_figure(sweep, args.out / "sweep.png", curves=curves, hold=config.hold)
+    if skill.n_states == 6:
+        outputs["per_state"] = args.out / "time_space.png"
+        per_state_figure(per_state_example(skill), outputs["per_state"])
     outputs["metrics"] = args.out / "metrics.json"
     outputs["model"] = skill.save(args.out / "s_shape_model.npz", {"shape": config.shape})
     metrics = {
@@ -85,6 +94,8 @@ def run(args) -> int:
     }
     if sweep is not None:
         metrics["sweep"] = sweep
+    if knob is not None:
+        metrics["knob_sweep"] = knob
     write_json(outputs["metrics"], metrics)
     if not args.no_html:
         outputs["html"] = record_point_reproductions(

@@ -113,6 +113,22 @@ def reproduction_metrics(skill: Skill, config: SShapeConfig, normal, perturbed) 
 SWEEP_MEASURES = ("skipped_fraction_perturbed", "path_error_perturbed", "rmse_normal", "end_distance_perturbed")
 
 
+def run_knob_sweep(skill: Skill, config: SShapeConfig, n_values: int = 11, progress: bool = False) -> dict:
+    """The time-space knob at ``n_values`` values of lam in [0, 1], measured as :func:`run_sweep`
+    measures the (w1, w2) grid: {"time": [...], measure: [...]} for the :data:`SWEEP_MEASURES`."""
+    from ..progress import progress_bar
+
+    lams = np.linspace(0.0, 1.0, n_values)
+    out = {"time": lams.tolist(), **{k: [] for k in SWEEP_MEASURES}}
+    with progress_bar(n_values, "S-shape: time-space knob", "run", enabled=progress) as bar:
+        for lam in lams:
+            metrics = evaluate(skill, config, WeightingChoice("timespace", (("time", float(lam)),)))["metrics"]
+            for k in SWEEP_MEASURES:
+                out[k].append(metrics[k])
+            bar.update(1)
+    return out
+
+
 def run_sweep(skill: Skill, config: SShapeConfig, n_grid: int, progress: bool = False) -> dict:
     """The generalized weighting (eq. 6) over an n_grid x n_grid grid of (w1, w2) in [0, 1]^2:
     {"w1": [...], "w2": [...], measure: [[value at (w1_i, w2_j)]]} for the :data:`SWEEP_MEASURES`."""
