@@ -107,7 +107,44 @@ def test_no_update_event_without_holds(plant):
     assert dut.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == H
 
 
+def test_slow_down_is_viscous_drag(plant):
+    drag = PerturbationConfig(kind="slow_down", start=0.2, duration=0.5, damping=80.0)
+    push = PerturbationConfig(kind="push", start=0.0, duration=1.0, direction=[0, 0, 1],
+                              magnitude=2.0)
+    dut, context, _, v = make_dut(plant, [drag, push])
+    context.SetTime(0.1)
+    np.testing.assert_allclose(dut.get_force_output_port().Eval(context), [0, 0, 2])
+    context.SetTime(0.4)
+    np.testing.assert_allclose(dut.get_force_output_port().Eval(context), [0, 0, 2] - 80.0 * v,
+                               rtol=1e-12)
+    context.SetTime(0.7)
+    np.testing.assert_allclose(dut.get_force_output_port().Eval(context), [0, 0, 2])
+    assert dut.GetUniquePeriodicDiscreteUpdateAttribute() is None     # nothing to latch
+
+
+def test_displacement_moves_the_anchor_along_its_offset_then_lets_go(plant):
+    move = PerturbationConfig(kind="displacement", start=0.5, duration=0.4, stiffness=3000.0,
+                              damping=30.0, offset=[0.0, 0.08, -0.04])
+    dut, context, p0, v0 = make_dut(plant, [move])
+    context.SetTime(0.5)
+    np.testing.assert_allclose(dut.get_force_output_port().Eval(context), -30.0 * v0)
+    updated = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    np.testing.assert_allclose(updated.get_vector(0).get_value(), p0)
+    context.SetDiscreteState(updated)
+    context.SetTime(0.8)                                   # three quarters of the way
+    anchor = p0 + 0.75 * np.array([0.0, 0.08, -0.04])
+    np.testing.assert_allclose(dut.get_force_output_port().Eval(context),
+                               3000.0 * (anchor - p0) - 30.0 * v0, rtol=1e-9)
+    context.SetTime(0.9)
+    np.testing.assert_array_equal(dut.get_force_output_port().Eval(context), np.zeros(3))
+
+
 @pytest.mark.parametrize("perturbations, message", [
+    ([PerturbationConfig(kind="slow_down", damping=0.0)], "damping"),
+    ([PerturbationConfig(kind="displacement", offset=[0, 1])], "offset"),
+    ([PerturbationConfig(kind="displacement", offset=[0, float("inf"), 0])], "offset"),
+    ([PerturbationConfig(kind="hold", start=0.0, duration=1.0),
+      PerturbationConfig(kind="displacement", start=0.5, offset=[0.1, 0, 0])], "overlap"),
     ([PerturbationConfig(kind="shove")], "unknown kind"),
     ([PerturbationConfig(duration=0.0)], "duration"),
     ([PerturbationConfig(start=-1.0)], "start"),

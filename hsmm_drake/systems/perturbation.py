@@ -1,4 +1,4 @@
-"""External forces on the end effector: a person holding it, or pushing it.
+"""External forces on the end effector: a person holding it, pushing it, resisting it, or moving it.
 
 The forces reach the plant through its applied-spatial-force input only; neither the controller
 nor the weighter sees them, exactly as in the paper, where the user "temporarily holds the
@@ -8,8 +8,14 @@ end-effector of the robot" and the robot does not detect the perturbation.
   ``start`` (the anchor p_a, kept in discrete state) and holds it with a stiff spring-damper,
   F = k (p_a - p_E) - c v_E.
 - ``push`` on [start, start + duration): a constant force F = magnitude * direction / |direction|.
+- ``slow_down`` on [start, start + duration): a viscous drag, F = -c v_E (a person resisting the
+  motion), with c = ``damping``.
+- ``displacement`` on [start, start + duration): the hand grabs E where it is at ``start`` (p_a,
+  latched as for a hold) and moves it along a straight line to p_a + ``offset``, at constant
+  speed over the duration, with the hold's spring-damper, F = k (p_a + r(t) offset - p_E) - c v_E,
+  r(t) = (t - start) / duration; then it lets go. A hold is a displacement with a zero offset.
 
-Forces of simultaneous perturbations add up.
+Forces of simultaneous perturbations add up; holds and displacements (one hand) must not overlap.
 """
 
 from dataclasses import dataclass, field
@@ -24,7 +30,9 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from hsmm_drake.models import find_frame
 
-KINDS = ("hold", "push")
+KINDS = ("hold", "push", "slow_down", "displacement")
+ANCHORED = ("hold", "displacement")
+"""The kinds in which a hand grabs the end effector (at most one at a time)."""
 
 
 @dataclass
@@ -32,19 +40,23 @@ class PerturbationConfig:
     """One perturbation of the end effector (SI units; loadable from YAML)."""
 
     kind: str = "hold"
-    """"hold" (a hand anchors the end effector) or "push" (a constant force)."""
+    """"hold" (a hand anchors the end effector), "push" (a constant force), "slow_down" (a
+    viscous drag) or "displacement" (a hand moves the end effector by ``offset``, then lets go)."""
     start: float = 0.0
     """Time (s) the perturbation begins."""
     duration: float = 1.0
     """How long (s) it lasts."""
     stiffness: float = 5000.0
-    """hold: spring constant k (N/m) of the hand."""
+    """hold, displacement: spring constant k (N/m) of the hand."""
     damping: float = 40.0
-    """hold: damping c (N s/m) of the hand."""
+    """hold, displacement: damping c (N s/m) of the hand; slow_down: the drag coefficient."""
     direction: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
     """push: direction of the force in world (normalized internally)."""
     magnitude: float = 0.0
     """push: force magnitude (N)."""
+    offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """displacement: where the hand takes the end effector, from where it is at ``start`` (m,
+    world)."""
 
     @property
     def end(self) -> float:
@@ -62,10 +74,16 @@ def validate_perturbations(perturbations: Sequence[PerturbationConfig]) -> None:
             raise ValueError(f"{name}: start must be a finite time >= 0, got {p.start}")
         if not (np.isfinite(p.duration) and p.duration > 0):
             raise ValueError(f"{name}: duration must be finite and > 0, got {p.duration}")
-        if p.kind == "hold":
+        if p.kind in ANCHORED:
             if not (p.stiffness > 0 and p.damping >= 0):
                 raise ValueError(f"{name}: needs stiffness > 0 and damping >= 0")
+            offset = np.asarray(p.offset, dtype=float)
+            if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+                raise ValueError(f"{name}: offset must be a finite 3-vector, got {p.offset}")
             holds.append((p.start, p.end, i))
+        elif p.kind == "slow_down":
+            if not (np.isfinite(p.damping) and p.damping > 0):
+                raise ValueError(f"{name}: slow_down needs damping > 0 (N s/m), got {p.damping}")
         else:
             d = np.asarray(p.direction, dtype=float)
             if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-12:
@@ -75,7 +93,7 @@ def validate_perturbations(perturbations: Sequence[PerturbationConfig]) -> None:
     holds.sort()
     for (s0, e0, i0), (s1, _, i1) in zip(holds, holds[1:]):
         if s1 < e0:
-            raise ValueError(f"hold intervals of perturbations {i0} and {i1} overlap")
+            raise ValueError(f"hold/displacement intervals of perturbations {i0} and {i1} overlap")
 
 
 class PerturbationForceSource(LeafSystem):
@@ -88,7 +106,8 @@ class PerturbationForceSource(LeafSystem):
         spatial_forces: ``list[ExternallyAppliedSpatialForce]`` for the plant's applied spatial
             force input (empty when no perturbation is active).
         force (3): the total force on the end effector, in world (for logging).
-    State: one anchor per hold, latched at the first update at or after its start.
+    State: one anchor per hold or displacement, latched at the first update at or after its
+    start.
 
     Args:
         plant: the finalized scene plant.
@@ -110,9 +129,13 @@ class PerturbationForceSource(LeafSystem):
         self._body = body.index()
         self._body_index = int(body.index())
         self._p_BE = frame.GetFixedPoseInBodyFrame().translation().copy()
-        self._holds = [p for p in perturbations if p.kind == "hold"]
+        self._holds = [p for p in perturbations if p.kind in ANCHORED]
         self._hold_table = np.array([[p.start, p.end, p.stiffness, p.damping]
                                      for p in self._holds]).reshape(-1, 4)
+        self._hold_offsets = np.array([np.asarray(p.offset, float) if p.kind == "displacement"
+                                       else np.zeros(3) for p in self._holds]).reshape(-1, 3)
+        drags = [p for p in perturbations if p.kind == "slow_down"]
+        self._drag_table = np.array([[p.start, p.end, p.damping] for p in drags]).reshape(-1, 3)
         pushes = [p for p in perturbations if p.kind == "push"]
         self._push_times = np.array([[p.start, p.end] for p in pushes]).reshape(-1, 2)
         self._push_forces = np.array(
@@ -193,14 +216,19 @@ class PerturbationForceSource(LeafSystem):
         for (start, end), f in zip(self._push_times, self._push_forces):
             if start <= t < end:
                 F += f
+        for start, end, c in self._drag_table:
+            if start <= t < end:
+                F -= c * self._point_velocity(context)
         i = self._active_hold(t)
         if i is not None:
-            _, _, k, c = self._hold_table[i]
+            start, end, k, c = self._hold_table[i]
             p = self._point_position(context)
             if context.get_discrete_state(self._latched).get_value()[i]:
                 anchor = context.get_discrete_state(self._anchors).get_value()[3 * i:3 * i + 3]
             else:  # the update that latches the anchor runs at this very instant
                 anchor = p
+            if self._hold_offsets[i].any():    # a displacement: the anchor moves along its offset
+                anchor = anchor + (t - start) / (end - start) * self._hold_offsets[i]
             F += k * (anchor - p) - c * self._point_velocity(context)
         abstract_value.set_value(F)
 
