@@ -1,0 +1,253 @@
+"""The report of a study: figures and a Markdown summary, from its Parquet dataset (pandas).
+
+For each perturbation type of the point tasks, ``<kind>.png``: the lag and the path error
+against the time-space knob (lam: 0 = GMM, 1 = tHSMM), one thin line per skill (its median over
+onsets, durations and seeds) and the median of all runs with their interquartile range and
+10-90 % range; beside it the other mechanisms (median and interquartile range) on the same
+axes. ``overview.png`` puts the four types' medians together. ``summary.md`` tabulates every
+perturbation type x weighting (and the robot tasks' own outcomes), and the failures.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .results import ResultStore
+from .spec import POINT_TASKS, ROBOT_TASKS
+
+MECHANISM_ORDER = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized")
+KIND_ORDER = ("hold", "push", "slow_down", "displacement", "sequence")
+METRICS = {"lag": "lag (fraction of the perturbation's duration)",
+           "path_error": "path error (fraction of the span)"}
+
+
+def load_results(out):
+    """All rows of a study folder as a DataFrame (raises if there are none)."""
+    df = ResultStore(out).dataframe()
+    if df.empty:
+        raise FileNotFoundError(f"{out}: no results (expected Parquet files in {Path(out) / 'results'})")
+    return df
+
+
+def weighting_order(df) -> list[str]:
+    labels = df[["weighting", "mechanism", "knob"]].drop_duplicates()
+    def key(row):
+        m = row.mechanism
+        rank = MECHANISM_ORDER.index(m) if m in MECHANISM_ORDER else len(MECHANISM_ORDER)
+        return (rank, 0.0 if math.isnan(row.knob) else row.knob, row.weighting)
+    return [r.weighting for r in sorted(labels.itertuples(), key=key)]
+
+
+def kinds_of(df) -> list[str]:
+    present = [k for k in df["kind"].unique() if k != "none"]
+    return sorted(present, key=lambda k: (KIND_ORDER.index(k) if k in KIND_ORDER else 99, k))
+
+
+def _quantiles(values):
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return (np.nan,) * 5
+    return tuple(np.percentile(v, [10, 25, 50, 75, 90]))
+
+
+# -- figures ------------------------------------------------------------------------------------------------
+def knob_figure(df, kind: str, path: Path, title: str = "") -> Path:
+    """Lag and path error against the knob for one perturbation type (point tasks)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = df[(df.kind == kind) & df.task.isin(POINT_TASKS)]
+    normal = df[(df.kind == "none") & df.task.isin(POINT_TASKS)]
+    knob = runs[np.isfinite(runs.knob) & (runs.mechanism == "timespace")]
+    others = [w for w in weighting_order(runs) if w not in set(knob.weighting)]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), gridspec_kw={"width_ratios": [3, 1.4]}, squeeze=False)
+    lams = np.sort(knob.knob.unique())
+    for row, (metric, label) in enumerate(METRICS.items()):
+        ax, side = axes[row]
+        for _, per_skill in knob.groupby("skill"):
+            med = per_skill.groupby("knob")[metric].median()
+            ax.plot(med.index, med.values, color="0.6", lw=0.6, alpha=0.6)
+        q = np.array([_quantiles(knob[knob.knob == lam][metric]) for lam in lams]).reshape(-1, 5)
+        if len(lams):
+            ax.fill_between(lams, q[:, 0], q[:, 4], color="C0", alpha=0.12, label="10-90 % of runs")
+            ax.fill_between(lams, q[:, 1], q[:, 3], color="C0", alpha=0.3, label="interquartile range")
+            ax.plot(lams, q[:, 2], "o-", color="C0", lw=2.2, label="median of all runs")
+        if metric == "path_error" and len(normal):
+            nk = normal[normal.mechanism == "timespace"]
+            med = nk.groupby("knob")[metric].median()
+            ax.plot(med.index, med.values, "--", color="k", lw=1.2, label="unperturbed (median)")
+        ax.plot([], [], color="0.6", lw=0.6, label="one skill (median)")
+        ax.set_xlabel("time-space knob lam (0 = GMM, 1 = tHSMM)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        if row == 0:
+            ax.axhline(0.0, color="k", lw=0.6)
+            ax.legend(fontsize=8, loc="best")
+        qs = np.array([_quantiles(runs[runs.weighting == w][metric]) for w in others]).reshape(-1, 5)
+        x = np.arange(len(others))
+        if len(others):
+            side.errorbar(x, qs[:, 2], yerr=[qs[:, 2] - qs[:, 1], qs[:, 3] - qs[:, 2]], fmt="s", color="C3",
+                          capsize=3)
+            if metric == "path_error" and len(normal):
+                nm = [normal[normal.weighting == w][metric].median() for w in others]
+                side.plot(x, nm, "_", color="k", ms=14, label="unperturbed")
+        side.set_xticks(x, others, rotation=60, ha="right", fontsize=8)
+        side.set_ylim(ax.get_ylim())
+        side.grid(alpha=0.3)
+        side.set_title("other mechanisms (median, IQR)", fontsize=9)
+    n_skills = runs.skill.nunique()
+    fig.suptitle(title or f"{kind}: {len(runs)} runs of {n_skills} skills (point experiment)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def overview_figure(df, path: Path) -> Path:
+    """The median lag and path error against the knob, one line per perturbation type."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    point = df[df.task.isin(POINT_TASKS) & (df.mechanism == "timespace") & np.isfinite(df.knob)]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for i, kind in enumerate(kinds_of(point)):
+        runs = point[point.kind == kind]
+        for ax, metric in zip(axes, METRICS):
+            q = runs.groupby("knob")[metric].quantile([0.25, 0.5, 0.75]).unstack()
+            ax.fill_between(q.index, q[0.25], q[0.75], color=f"C{i}", alpha=0.15)
+            ax.plot(q.index, q[0.5], "o-", color=f"C{i}", label=kind, ms=4)
+    base = point[point.kind == "none"].groupby("knob")["path_error"].median()
+    if len(base):
+        axes[1].plot(base.index, base.values, "k--", lw=1, label="unperturbed")
+    for ax, label in zip(axes, METRICS.values()):
+        ax.set_xlabel("time-space knob lam (0 = GMM, 1 = tHSMM)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].axhline(0.0, color="k", lw=0.6)
+    axes[0].legend(fontsize=8)
+    axes[1].legend(fontsize=8)
+    fig.suptitle(f"Perturbations of {point.skill.nunique()} skills: median and interquartile range of the runs")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# -- tables ---------------------------------------------------------------------------------------------------
+def _fmt(x, digits=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    if isinstance(x, (bool, np.bool_)):
+        return "yes" if x else "no"
+    return f"{x:.{digits}g}" if isinstance(x, (float, np.floating)) else str(x)
+
+
+def _iqr(series, digits=2):
+    _, lo, med, hi, _ = (float(v) for v in _quantiles(series))
+    if not math.isfinite(med):
+        return "-"
+    return f"{med:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _share(series) -> str:
+    s = series.dropna()
+    return "-" if len(s) == 0 else f"{100.0 * s.astype(bool).mean():.0f} %"
+
+
+def point_table(df) -> list[str]:
+    point = df[df.task.isin(POINT_TASKS)]
+    if point.empty:
+        return []
+    lines = ["## Point experiment (S-shape and LASA)", "",
+             "Median [interquartile range] over skills, onsets, durations and seeds. lag: how far behind "
+             "the unperturbed run after the perturbation (fraction of its duration; 1 = delayed by all of it, "
+             "0 = on time); skipped: fraction of the remaining path not visited; path error and its max: "
+             "distance to the demonstrated path from the onset on (fraction of the span); arrival delay "
+             "in seconds.", ""]
+    order = weighting_order(point)
+    for kind in ["none"] + kinds_of(point):
+        runs = point[point.kind == kind]
+        lines += [f"### {kind}", "",
+                  "| weighting | runs | lag | lag (s) | skipped | path error | path error max | arrived | arrival delay (s) |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for w in order:
+            r = runs[runs.weighting == w]
+            if r.empty:
+                continue
+            lines.append(f"| {w} | {len(r)} | {_iqr(r.lag)} | {_iqr(r.lag_s)} | {_iqr(r.skipped_fraction)} | "
+                         f"{_iqr(r.path_error, 3)} | {_iqr(r.path_error_max, 3)} | {_share(r.arrived)} | "
+                         f"{_iqr(r.arrival_delay)} |")
+        lines.append("")
+    return lines
+
+
+def robot_table(df) -> list[str]:
+    robot = df[df.task.isin(ROBOT_TASKS)]
+    if robot.empty:
+        return []
+    lines = ["## Robot tasks (the WAM in Drake)", ""]
+    for task in [t for t in ROBOT_TASKS if t in set(robot.task)]:
+        runs = robot[robot.task == task]
+        if task == "melody":
+            head = ("| perturbation | weighting | runs | lag | path error max | order correct | "
+                    "leave white -> reach red (s) | change (s) |")
+        else:
+            head = ("| perturbation | weighting | runs | lag | path error max | derailed | max rail load (N) | "
+                    "max lateral deviation (mm) |")
+        lines += [f"### {task}", "", head, "|" + "---|" * (head.count("|") - 1)]
+        for kind in ["none"] + kinds_of(runs):
+            for w in weighting_order(runs):
+                r = runs[(runs.kind == kind) & (runs.weighting == w)]
+                if r.empty:
+                    continue
+                common = f"| {kind} | {w} | {len(r)} | {_iqr(r.lag)} | {_iqr(r.path_error_max, 3)} |"
+                if task == "melody":
+                    lines.append(f"{common} {_share(r.order_correct)} | {_iqr(r.leave_white_to_reach_red)} | "
+                                 f"{_iqr(r.interval_change)} |")
+                else:
+                    lines.append(f"{common} {_share(r.derailed)} | {_iqr(r.max_lateral_load)} | "
+                                 f"{_iqr(1000 * r.max_lateral_deviation, 1)} |")
+        lines.append("")
+    return lines
+
+
+def failures_table(df) -> list[str]:
+    failed = df[df.status == "failed"]
+    if failed.empty:
+        return []
+    counts = failed.error.fillna("?").str.slice(0, 160).value_counts().head(10)
+    lines = ["## Failed runs", "", "| runs | error |", "|---|---|"]
+    lines += [f"| {n} | {e.replace('|', '/')} |" for e, n in counts.items()]
+    return lines + [""]
+
+
+def make_report(out, report_dir=None) -> dict:
+    """Write the figures and ``summary.md`` of the study in ``out``; returns their paths."""
+    out = Path(out)
+    df = load_results(out)
+    report_dir = Path(report_dir) if report_dir else out / "report"
+    report_dir.mkdir(parents=True, exist_ok=True)
+    ok = df[df.status == "ok"]
+    written = {}
+    point = ok[ok.task.isin(POINT_TASKS)]
+    if not point.empty:
+        for kind in kinds_of(point):
+            written[kind] = knob_figure(ok, kind, report_dir / f"{kind}.png")
+        if (point.mechanism == "timespace").any():
+            written["overview"] = overview_figure(ok, report_dir / "overview.png")
+    lines = [f"# Perturbation study: {out.name}", "",
+             f"{len(df)} runs ({int((df.status == 'failed').sum())} failed) of {df.skill.nunique()} skills, "
+             f"{df.weighting.nunique()} weightings, {df[df.kind != 'none'].perturbation_spec.nunique()} perturbations, "
+             f"{df.seed.nunique()} seeds.", ""]
+    lines += [f"![{k}]({p.name})" for k, p in written.items()] + [""]
+    lines += point_table(ok) + robot_table(ok) + failures_table(df)
+    summary = report_dir / "summary.md"
+    summary.write_text("\n".join(lines) + "\n")
+    written["summary"] = summary
+    return written
