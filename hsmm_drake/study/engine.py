@@ -33,7 +33,7 @@ from .spec import Study, digest
 from .tasks import learn_task, normal_task, run_batch
 
 ENGINES = ("dask", "serial")
-DEFAULT_POINT_BATCH = 96
+DEFAULT_POINT_BATCH = 120
 DEFAULT_ROBOT_BATCH = 4
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "NUMBA_NUM_THREADS": "1"}
@@ -55,11 +55,14 @@ class StudyRun:
     batches: int = 0
     wall_seconds: float = 0.0
     run_phase_seconds: float = 0.0
-    """Wall time from the first batch submitted to the last written."""
+    """Wall time from submitting the batches to writing the last one (it includes waiting for
+    skills still being learned)."""
     task_seconds: list = field(default_factory=list)
     """Compute time of each batch, measured inside the task."""
     learn_seconds: float = 0.0
-    """Wall time of the learning phase (before any batch could start)."""
+    """Wall time until every skill was learned (batches of learned skills already run meanwhile)."""
+    driver_seconds: float = 0.0
+    """Time the driver spent on finished batches (fetching the rows, writing their file)."""
     workers: int = 1
     engine: str = "serial"
 
@@ -118,10 +121,11 @@ class SerialExecutor:
     def scatter(self, value):
         return _Thunk(lambda v: v, (value,))
 
-    def as_completed(self, handles):
+    def results(self, handles):
+        """(handle, value, error) for each handle as it completes."""
         for h in list(handles):
             h.run()
-            yield h
+            yield h, h.value, h.error
 
 
 class _Thunk:
@@ -218,10 +222,14 @@ class DaskExecutor:
     def scatter(self, value):
         return self.client.scatter(value)
 
-    def as_completed(self, handles):
+    def results(self, handles):
+        """(future, value, error) for each future as it completes; the results are gathered in
+        the background (a fetch per finished task cost the driver about 10 ms)."""
         from distributed import as_completed
 
-        return as_completed(handles)
+        for future, value in as_completed(handles, with_results=True, raise_errors=False):
+            failed = future.status == "error"
+            yield future, None if failed else value, value if failed else None
 
 
 # -- the driver -----------------------------------------------------------------------------------------
@@ -308,39 +316,40 @@ def _drive(executor, out: Path, store: ResultStore, batches, summary: StudyRun, 
         for run in batch:
             if run.skill.is_robot and run.group not in normals:
                 normals[run.group] = executor.submit(normal_task, run, model_of[run.skill.skill_id],
-                                                     key=f"normal-{digest(list(run.group))}")
+                                                     key=f"normal-{digest([list(run.group), run.settings.run_part()])}")
     pending = {}
+    t_run = time.perf_counter()
     for batch in batches:
         groups = {r.group: normals[r.group] for r in batch if r.group in normals}
         future = executor.submit(run_batch, batch, model_of[batch[0].skill.skill_id], groups,
                                  key=f"batch-{digest(sorted(r.run_id for r in batch))}")
         pending[future] = batch
-    # The learning tasks are waited for first (their files are written as soon as they finish);
-    # the batches run as their skills become available.
-    for future in executor.as_completed(list(learning)):
-        skill_id, path = learning[future]
-        if future.exception() is None:
-            _write_bytes(path, future.result())
-            summary.learned += 1
-    summary.learn_seconds = time.perf_counter() - t_learn
-    bar.set_description_str(desc)
-    t_run = time.perf_counter()
-    for future in executor.as_completed(list(pending)):
+    # One loop over every task, learning first: a model file is written as soon as its skill is
+    # learned, a batch's rows as soon as it is done (while other skills are still learning).
+    for future, value, error in executor.results(list(learning) + list(pending)):
+        if future in learning:
+            _, path = learning.pop(future)
+            if error is None:
+                _write_bytes(path, value)
+                summary.learned += 1
+            if not learning:
+                summary.learn_seconds = time.perf_counter() - t_learn
+                bar.set_description_str(desc)
+            continue
+        t_driver = time.perf_counter()
         batch = pending.pop(future)
-        error = future.exception()
         if error is None:
-            result = future.result()
-            rows = result["rows"]
-            summary.task_seconds.append(result["seconds"])
+            rows = value["rows"]
+            summary.task_seconds.append(value["seconds"])
         else:
             rows = [failed_row(r, _message(error)) for r in batch]
         store.write(rows)
         summary.batches += 1
         summary.written += len(rows)
-        failed = sum(r["status"] == "failed" for r in rows)
-        summary.failed += failed
+        summary.failed += sum(r["status"] == "failed" for r in rows)
         bar.update(len(rows))
         bar.set_postfix(failed=summary.failed, refresh=False)
+        summary.driver_seconds += time.perf_counter() - t_driver
         if on_batch is not None:
             on_batch(rows, summary)
     summary.run_phase_seconds = time.perf_counter() - t_run

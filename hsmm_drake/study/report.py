@@ -96,7 +96,7 @@ def knob_figure(df, kind: str, path: Path, title: str = "") -> Path:
             if metric == "path_error" and len(normal):
                 nm = [normal[normal.weighting == w][metric].median() for w in others]
                 side.plot(x, nm, "_", color="k", ms=14, label="unperturbed")
-        side.set_xticks(x, others, rotation=60, ha="right", fontsize=8)
+        side.set_xticks(x, [_short_label(w) for w in others], rotation=45, ha="right", fontsize=8)
         side.set_ylim(ax.get_ylim())
         side.grid(alpha=0.3)
         side.set_title("other mechanisms (median, IQR)", fontsize=9)
@@ -106,6 +106,10 @@ def knob_figure(df, kind: str, path: Path, title: str = "") -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _short_label(label: str) -> str:
+    return label.replace("generalized", "gen.").replace("w1=", "").replace("w2=", "")
 
 
 def overview_figure(df, path: Path) -> Path:
@@ -158,6 +162,39 @@ def _iqr(series, digits=2):
 def _share(series) -> str:
     s = series.dropna()
     return "-" if len(s) == 0 else f"{100.0 * s.astype(bool).mean():.0f} %"
+
+
+HEADLINE = (("gmm", "GMM (lam 0)"), ("timespace(0.5)", "lam 0.5"), ("thsmm", "tHSMM (lam 1)"), ("hsmm", "HSMM"),
+            ("time", "TIME"))
+
+
+def headline_table(df) -> list[str]:
+    """Median lag / path error of the corners, the knob's middle, HSMM and TIME, per perturbation
+    type, for all point skills and split by the skills' stable-systems formulation."""
+    point = df[df.task.isin(POINT_TASKS)]
+    columns = [(w, name) for w, name in HEADLINE if w in set(point.weighting)]
+    if point.empty or not columns:
+        return []
+    lines = ["## Headline: lag / path error (medians)", "",
+             "lag as a fraction of the perturbation's duration, path error as a fraction of the span; "
+             "the unperturbed path error is in the row 'none'.", ""]
+    groups = [("all skills", point)] + [(f"{f} skills", point[point.formulation == f])
+                                        for f in sorted(point.formulation.dropna().unique())]
+    for title, part in groups:
+        if part.empty:
+            continue
+        lines += [f"**{title}** ({part.skill.nunique()})", "",
+                  "| perturbation | " + " | ".join(name for _, name in columns) + " |",
+                  "|---|" + "---|" * len(columns)]
+        for kind in ["none"] + kinds_of(part):
+            cells = []
+            for w, _ in columns:
+                r = part[(part.kind == kind) & (part.weighting == w)]
+                lag = r.lag.median() if kind != "none" else math.nan
+                cells.append(f"{_fmt(lag, 2)} / {_fmt(r.path_error.median(), 2)}")
+            lines.append(f"| {kind} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
 
 
 def point_table(df) -> list[str]:
@@ -246,7 +283,7 @@ def make_report(out, report_dir=None) -> dict:
              f"{df.weighting.nunique()} weightings, {df[df.kind != 'none'].perturbation_spec.nunique()} perturbations, "
              f"{df.seed.nunique()} seeds.", ""]
     lines += [f"![{k}]({p.name})" for k, p in written.items()] + [""]
-    lines += point_table(ok) + robot_table(ok) + failures_table(df)
+    lines += headline_table(ok) + point_table(ok) + robot_table(ok) + failures_table(df)
     summary = report_dir / "summary.md"
     summary.write_text("\n".join(lines) + "\n")
     written["summary"] = summary

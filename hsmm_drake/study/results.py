@@ -98,7 +98,8 @@ SPEC_COLUMNS = [
     ("perturbation", "string"), ("kind", "string"), ("onset", "float64"), ("duration", "float64"),
     ("unit", "string"), ("perturbation_spec", "string"), ("seed", "int64"),
 ]
-STATUS_COLUMNS = [("status", "string"), ("error", "string"), ("seconds", "float64")]
+STATUS_COLUMNS = [("status", "string"), ("error", "string"), ("seconds", "float64"), ("formulation", "string")]
+"""``formulation``: the stable-systems formulation the skill's learning kept (Skill.stability)."""
 OUTCOMES = (RunMetrics, MelodyOutcome, RailwayOutcome)
 
 
@@ -140,10 +141,11 @@ def spec_row(run: RunSpec) -> dict:
             "seed": run.seed}
 
 
-def make_row(run: RunSpec, *outcomes, status: str = "ok", error: str | None = None, seconds: float = NAN) -> dict:
+def make_row(run: RunSpec, *outcomes, status: str = "ok", error: str | None = None, seconds: float = NAN,
+             formulation: str | None = None) -> dict:
     """A full row: the spec's fields, the status, and the outcomes given (others null)."""
     row = spec_row(run)
-    row.update(status=status, error=error, seconds=seconds)
+    row.update(status=status, error=error, seconds=seconds, formulation=formulation)
     given = {type(o): o for o in outcomes}
     for cls in OUTCOMES:
         values = dataclasses.asdict(given[cls]) if cls in given else {
@@ -154,9 +156,9 @@ def make_row(run: RunSpec, *outcomes, status: str = "ok", error: str | None = No
     return row
 
 
-def failed_row(run: RunSpec, error: BaseException | str, seconds: float = NAN) -> dict:
+def failed_row(run: RunSpec, error: BaseException | str, seconds: float = NAN, formulation: str | None = None) -> dict:
     message = error if isinstance(error, str) else f"{type(error).__name__}: {error}"
-    return make_row(run, status="failed", error=message, seconds=seconds)
+    return make_row(run, status="failed", error=message, seconds=seconds, formulation=formulation)
 
 
 class ResultStore:

@@ -87,7 +87,7 @@ class Settings:
     duration_jitter: float = 0.0
     """Each seed scales every duration by 1 +- up to this much."""
     runs_per_batch: int = 0
-    """Runs per task (0: 96 for point tasks, 4 for the robot tasks: about 1 s and 10 s of work;
+    """Runs per task (0: 120 for point tasks, 4 for the robot tasks: about 1 s and 10 s of work;
     engine.make_batches)."""
 
     RUN_FIELDS = ("horizon", "skip_tolerance", "arrive_tolerance", "lag_window", "start_noise", "onset_jitter",

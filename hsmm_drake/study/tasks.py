@@ -43,30 +43,37 @@ META_KEY = "study"
 # -- learning -----------------------------------------------------------------------------------------
 def learn_skill(spec: SkillSpec):
     """(skill, metadata) for a skill spec: the task's own learning recipe."""
+    import logging
     import warnings
 
     from ..data import resample
 
     options = spec.options
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")                # EM's convergence notes: not a study's concern
-        if spec.task == "s_shape":
-            from ..scenes.s_shape import SShapeConfig, learn
-            config = SShapeConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
-            skill = learn(config)
-        elif spec.task == "lasa":
-            from ..data import load_lasa
-            from ..skill import Skill
-            demos, dt = load_lasa(options["shape"], options["n_samples"])
-            skill = Skill.fit(demos, dt, options["n_states"], stability=options["stability"])
-        else:
-            from .robot import movement_duration, task_config
-            config = task_config(spec.task, options)
-            if spec.task == "melody":
-                from ..scenes.melody import learn
+    em_log = logging.getLogger("hsmm_drake.learning")
+    level = em_log.level
+    em_log.setLevel(logging.ERROR)              # EM's convergence notes, once per skill and worker
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if spec.task == "s_shape":
+                from ..scenes.s_shape import SShapeConfig, learn
+                config = SShapeConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
+                skill = learn(config)
+            elif spec.task == "lasa":
+                from ..data import load_lasa
+                from ..skill import Skill
+                demos, dt = load_lasa(options["shape"], options["n_samples"])
+                skill = Skill.fit(demos, dt, options["n_states"], stability=options["stability"])
             else:
-                from ..scenes.railway_task import learn
-            skill = learn(config)
+                from .robot import movement_duration, task_config
+                config = task_config(spec.task, options)
+                if spec.task == "melody":
+                    from ..scenes.melody import learn
+                else:
+                    from ..scenes.railway_task import learn
+                skill = learn(config)
+    finally:
+        em_log.setLevel(level)
     n = max(len(d) for d in skill.demos)
     path = np.mean([resample(d, n) for d in skill.demos], axis=0)
     movement_s = skill.n_steps * skill.dt if spec.task in POINT_TASKS else movement_duration(spec.task, config)
@@ -269,9 +276,10 @@ def run_batch(runs: list[RunSpec], model: bytes, normals: dict | None = None) ->
                 cache[run.group] = normal
             if "error" in normal:
                 raise RuntimeError(f"the unperturbed run failed: {normal['error']}")
-            rows.append(make_row(run, *run_one(learned, run, normal), seconds=time.perf_counter() - t))
+            rows.append(make_row(run, *run_one(learned, run, normal), seconds=time.perf_counter() - t,
+                                 formulation=learned.skill.stability))
         except Exception as err:
-            rows.append(failed_row(run, err, time.perf_counter() - t))
+            rows.append(failed_row(run, err, time.perf_counter() - t, learned.skill.stability))
     return {"rows": rows, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
 
 
