@@ -4,7 +4,8 @@ For each perturbation type of the point tasks, ``<kind>.png``: the lag and the p
 against the time-space knob (lam: 0 = GMM, 1 = tHSMM), one thin line per skill (its median over
 onsets, durations and seeds) and the median of all runs with their interquartile range and
 10-90 % range; beside it the other mechanisms (median and interquartile range) on the same
-axes. ``overview.png`` puts the four types' medians together. ``summary.md`` tabulates every
+axes. ``overview.png`` puts the four types' medians together, with the delay in arriving at the
+goal beside the lag. ``summary.md`` tabulates every
 perturbation type x weighting (and the robot tasks' own outcomes), and the failures.
 """
 
@@ -119,26 +120,76 @@ def overview_figure(df, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     point = df[df.task.isin(POINT_TASKS) & (df.mechanism == "timespace") & np.isfinite(df.knob)]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    point = point.assign(relative_delay=point.arrival_delay / point.duration_s)
+    metrics = {"lag": METRICS["lag"], "relative_delay": "arrival delay (fraction of the perturbation's duration)",
+               "path_error": METRICS["path_error"]}
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
     for i, kind in enumerate(kinds_of(point)):
         runs = point[point.kind == kind]
-        for ax, metric in zip(axes, METRICS):
+        for ax, metric in zip(axes, metrics):
             q = runs.groupby("knob")[metric].quantile([0.25, 0.5, 0.75]).unstack()
             ax.fill_between(q.index, q[0.25], q[0.75], color=f"C{i}", alpha=0.15)
             ax.plot(q.index, q[0.5], "o-", color=f"C{i}", label=kind, ms=4)
     base = point[point.kind == "none"].groupby("knob")["path_error"].median()
     if len(base):
-        axes[1].plot(base.index, base.values, "k--", lw=1, label="unperturbed")
-    for ax, label in zip(axes, METRICS.values()):
+        axes[2].plot(base.index, base.values, "k--", lw=1, label="unperturbed")
+    for ax, label in zip(axes, metrics.values()):
         ax.set_xlabel("time-space knob lam (0 = GMM, 1 = tHSMM)")
-        ax.set_ylabel(label)
+        ax.set_ylabel(label, fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].axhline(0.0, color="k", lw=0.6)
+        ax.axhline(0.0, color="k", lw=0.6)
     axes[0].legend(fontsize=8)
-    axes[1].legend(fontsize=8)
+    axes[2].legend(fontsize=8)
     fig.suptitle(f"Perturbations of {point.skill.nunique()} skills: median and interquartile range of the runs")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+ROBOT_OUTCOMES = {"melody": ("interval_change", "melody: change of leave-white -> reach-red (s)"),
+                  "railway": ("max_lateral_load", "railway: max lateral rail load (N)")}
+
+
+def robot_figure(df, path: Path) -> Path:
+    """Each robot task's own outcome against the knob, one panel per perturbation type; a point
+    per run (the onsets), the median as a line; mechanisms off the knob (HSMM) at the right."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    robot = df[df.task.isin(ROBOT_TASKS)]
+    tasks = [t for t in ROBOT_TASKS if t in set(robot.task)]
+    kinds = kinds_of(robot)
+    fig, axes = plt.subplots(len(tasks), len(kinds), figsize=(3.6 * len(kinds), 3.3 * len(tasks)), squeeze=False)
+    for row, task in enumerate(tasks):
+        column, label = ROBOT_OUTCOMES[task]
+        runs = robot[robot.task == task]
+        for col, kind in enumerate(kinds):
+            ax = axes[row][col]
+            r = runs[runs.kind == kind]
+            on = r[np.isfinite(r.knob)]
+            ax.plot(on.knob, on[column], "o", color="C0", alpha=0.5, ms=4)
+            med = on.groupby("knob")[column].median()
+            ax.plot(med.index, med.values, "-", color="C0", lw=2, label="median (knob)")
+            off = [w for w in weighting_order(r) if w not in set(on.weighting)]
+            for k, w in enumerate(off):
+                values = r[r.weighting == w][column]
+                ax.plot(np.full(len(values), 1.15 + 0.1 * k), values, "s", color=f"C{k + 3}", ms=4, label=w)
+            if task == "railway" and r.lateral_limit.notna().any():
+                ax.axhline(r.lateral_limit.median(), color="r", ls="--", lw=1, label="derails above")
+            else:
+                ax.axhline(0.0, color="k", lw=0.6)
+            ax.set_title(f"{task}: {kind}", fontsize=10)
+            ax.set_xlabel("knob lam (0 = GMM, 1 = tHSMM)", fontsize=8)
+            if col == 0:
+                ax.set_ylabel(label, fontsize=8)
+            ax.grid(alpha=0.3)
+            if col == 0:
+                ax.legend(fontsize=7)
+    fig.suptitle("Robot tasks: the task's own outcome after each perturbation (one point per onset)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
@@ -150,6 +201,10 @@ def _fmt(x, digits=3):
     if isinstance(x, (bool, np.bool_)):
         return "yes" if x else "no"
     return f"{x:.{digits}g}" if isinstance(x, (float, np.floating)) else str(x)
+
+
+def _fixed(x, digits):
+    return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
 
 
 def _iqr(series, digits=2):
@@ -191,7 +246,7 @@ def headline_table(df) -> list[str]:
             for w, _ in columns:
                 r = part[(part.kind == kind) & (part.weighting == w)]
                 lag = r.lag.median() if kind != "none" else math.nan
-                cells.append(f"{_fmt(lag, 2)} / {_fmt(r.path_error.median(), 2)}")
+                cells.append(f"{_fixed(lag, 2)} / {_fixed(r.path_error.median(), 3)}")
             lines.append(f"| {kind} | " + " | ".join(cells) + " |")
         lines.append("")
     return lines
@@ -278,6 +333,9 @@ def make_report(out, report_dir=None) -> dict:
             written[kind] = knob_figure(ok, kind, report_dir / f"{kind}.png")
         if (point.mechanism == "timespace").any():
             written["overview"] = overview_figure(ok, report_dir / "overview.png")
+    robot = ok[ok.task.isin(ROBOT_TASKS)]
+    if not robot.empty and kinds_of(robot):
+        written["robot"] = robot_figure(ok, report_dir / "robot.png")
     lines = [f"# Perturbation study: {out.name}", "",
              f"{len(df)} runs ({int((df.status == 'failed').sum())} failed) of {df.skill.nunique()} skills, "
              f"{df.weighting.nunique()} weightings, {df[df.kind != 'none'].perturbation_spec.nunique()} perturbations, "
