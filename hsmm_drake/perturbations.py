@@ -119,19 +119,28 @@ class Hold(_Timed):
 
 
 @dataclass(frozen=True)
-class Push(_Timed):
-    """A force impulse: ``distance`` (point: the displacement it adds, fraction of the span) or
-    ``force`` (WAM: N, constant over the duration), along ``direction``."""
+class _Directed(_Timed):
+    """A timed perturbation along ``direction`` over ``distance`` (a fraction of the span)."""
 
     direction: Union[str, tuple] = "normal"
     distance: float = 0.1
-    force: float = 20.0
-    kind: ClassVar[str] = "push"
 
     def check(self, where: str = "perturbation") -> None:
         super().check(where)
         _direction(self.direction, f"{where}.direction")
         _number(self.distance, f"{where}.distance", low=0.0)
+
+
+@dataclass(frozen=True)
+class Push(_Directed):
+    """A force impulse: ``distance`` (point: the displacement it adds, fraction of the span) or
+    ``force`` (WAM: N, constant over the duration), along ``direction``."""
+
+    force: float = 20.0
+    kind: ClassVar[str] = "push"
+
+    def check(self, where: str = "perturbation") -> None:
+        super().check(where)
         _number(self.force, f"{where}.force", low=0.0)
 
 
@@ -151,18 +160,11 @@ class SlowDown(_Timed):
 
 
 @dataclass(frozen=True)
-class Displacement(_Timed):
+class Displacement(_Directed):
     """The hand moved by ``distance`` (fraction of the span) along ``direction`` over the
     duration, then released."""
 
-    direction: Union[str, tuple] = "normal"
-    distance: float = 0.1
     kind: ClassVar[str] = "displacement"
-
-    def check(self, where: str = "perturbation") -> None:
-        super().check(where)
-        _direction(self.direction, f"{where}.direction")
-        _number(self.distance, f"{where}.distance", low=0.0)
 
 
 @dataclass(frozen=True)

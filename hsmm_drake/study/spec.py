@@ -297,12 +297,18 @@ def _config_class(task):
 LASA_FIELDS = ("task", "name", "shapes", "n_samples", "n_states", "stability")
 
 
-def _skills(entry, where) -> list[SkillSpec]:
+def _keyed(entry, key: str, choices, where: str):
+    """``entry[key]``, which must be one of ``choices``, of a mapping entry."""
     if not isinstance(entry, dict):
-        raise StudyError(f"{where}: must be a mapping with a 'task', got {entry!r}")
-    task = entry.get("task")
-    if task not in TASKS:
-        raise StudyError(f"{where}.task: must be one of {', '.join(TASKS)}, got {task!r}")
+        raise StudyError(f"{where}: must be a mapping with a {key!r}, got {entry!r}")
+    value = entry.get(key)
+    if value not in choices:
+        raise StudyError(f"{where}.{key}: must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _skills(entry, where) -> list[SkillSpec]:
+    task = _keyed(entry, "task", TASKS, where)
     if task == "lasa":
         _no_unknown(entry, LASA_FIELDS, where)
         shapes = entry.get("shapes", "all")
@@ -373,11 +379,7 @@ def _integer(value, where, low) -> int:
 def _weightings(entry, where) -> list[WeightingSpec]:
     if isinstance(entry, str):
         entry = {"name": entry}
-    if not isinstance(entry, dict):
-        raise StudyError(f"{where}: must be a mechanism name or a mapping with a 'name', got {entry!r}")
-    name = entry.get("name")
-    if name not in MECHANISMS:
-        raise StudyError(f"{where}.name: must be one of {', '.join(MECHANISMS)}, got {name!r}")
+    name = _keyed(entry, "name", MECHANISMS, where)
     valid = WEIGHTING_OPTIONS[name]
     options = {k: v for k, v in entry.items() if k not in ("name", "grid", "label")}
     grid = entry.get("grid") or {}
@@ -437,11 +439,7 @@ def _short(v):
 
 
 def _perturbations(entry, where) -> list[PerturbationSpec]:
-    if not isinstance(entry, dict):
-        raise StudyError(f"{where}: must be a mapping with a 'kind', got {entry!r}")
-    kind = entry.get("kind")
-    if kind not in PERTURBATION_KINDS:
-        raise StudyError(f"{where}.kind: must be one of {', '.join(PERTURBATION_KINDS)}, got {kind!r}")
+    kind = _keyed(entry, "kind", list(PERTURBATION_KINDS), where)
     label = entry.get("name", kind)
     if not isinstance(label, str) or not label:
         raise StudyError(f"{where}.name: must be a non-empty string, got {label!r}")
