@@ -174,15 +174,19 @@ class DaskExecutor:
     def __enter__(self):
         import logging
 
+        import dask
         from distributed import Client, LocalCluster
 
         if self.address:
             self.client = Client(self.address, timeout="30s")
         else:
             n = self.requested or os.cpu_count() or 1
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, scheduler_port=0,
-                                        silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+            # The workers' statistical profiler samples every thread every 10 ms: 3-5 % of a
+            # task's time here (measured), for a dashboard nobody looks at.
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, scheduler_port=0,
+                                            silence_logs=logging.ERROR, env=dict(WORKER_ENV))
             self.client = Client(self.cluster)
         self.client.wait_for_workers(1, timeout=120)
         self._check_workers()
