@@ -1,5 +1,5 @@
 """Run a perturbation study: ``python diagrams/study.py STUDY.yaml --out DIR [--engine serial|dask]
-[--scheduler tcp://HOST:8786] [--workers N]`` (``hsmm-drake study`` once registered in the CLI).
+[--scheduler tcp://HOST:8786] [--workers N]`` (the same as ``hsmm-drake study``).
 
     python diagrams/study.py studies/smoke.yaml --out outputs/smoke --engine serial
 """
