@@ -23,17 +23,12 @@ both restraints vanish and the step is the tHSMM one. The output weights mix the
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
-try:
-    if os.environ.get("HSMM_DRAKE_NO_NUMBA"):
-        raise ImportError("disabled by HSMM_DRAKE_NO_NUMBA")
+from ._kernels import HAVE_NUMBA, softmax
+
+if HAVE_NUMBA:
     from numba import njit
-    HAVE_NUMBA = True
-except ImportError:   # pragma: no cover - exercised only without numba
-    HAVE_NUMBA = False
 
 
 def timespace_step_numpy(pred, log_b, lam, behind_of, free_of, transmat, pmf):
@@ -61,17 +56,7 @@ def timespace_step_numpy(pred, log_b, lam, behind_of, free_of, transmat, pmf):
 
 def _timespace_step_loops(pred, log_b, lam, behind_of, free_of, transmat, pmf):
     k, dm = pred.shape
-    top = log_b[0]
-    for i in range(1, k):
-        if log_b[i] > top:
-            top = log_b[i]
-    hs = np.empty(k)
-    z = 0.0
-    for i in range(k):
-        hs[i] = np.exp(log_b[i] - top)
-        z += hs[i]
-    for i in range(k):
-        hs[i] /= z
+    hs = softmax(log_b)
     h = np.empty(k)
     total = 0.0
     lam_pos = 0.0
