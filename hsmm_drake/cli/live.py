@@ -1,0 +1,96 @@
+"""``hsmm-drake live``: hold the robot yourself, in a browser, in real time.
+
+Learns the task's skill (or loads ``--model``), starts Drake's Meshcat, prints its URL and
+simulates the task paced at real time until Ctrl-C or the page's Stop button; the task starts
+again when it ends or on Reset. The page's controls (open "Controls" at its top right):
+
+  Hold (key H)        grab the hand where it is; click again to let go
+  Push (key P)        push with the force and direction of the sliders (up to 30 N); click again to stop
+  weighting: X        drive with X from now on (TIME, GMM, HMM, tHMM, HSMM, tHSMM, the knob);
+                      every filter runs all the time, so the new one is already up to date
+  time-space knob     lam in [0, 1] (0: space, as GMM; 1: time, as tHSMM); moving it selects the knob
+  Reset (key R), Stop
+
+The S-shape's point is kinematic: Hold freezes it (the experiment's hold), Push moves it.
+Try: ``hsmm-drake live --task melody``, hold the arm for a second after it leaves the white button
+with tHSMM, then select GMM and do it again: tHSMM plays red on time, GMM late.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ..progress import say
+from ._common import Command, add_common, setup_logging, weighting_argument
+
+
+def add_arguments(parser) -> None:
+    from ..live.session import TASKS
+
+    add_common(parser, out="outputs/live")
+    parser.add_argument("--task", choices=TASKS, default="melody", help="the task (default: melody)")
+    parser.add_argument("--port", type=int, default=None,
+                        help="Meshcat's port (default: the first free one from 7000)")
+    choice = parser.add_mutually_exclusive_group()
+    choice.add_argument("--weighting", "-w", type=weighting_argument, default=None, metavar="W",
+                        help="the weighting to start with: a mechanism (time, gmm, hmm, thmm, hsmm, thsmm) or "
+                             "'w1=A,w2=B' (default: the task's: hsmm, thsmm for the melody, gmm for the railway)")
+    choice.add_argument("--time", type=float, default=None, metavar="LAM",
+                        help="start with the time-space knob at LAM in [0, 1]")
+    parser.add_argument("--model", type=Path, default=None,
+                        help="a saved model file of the task (default: learn it now and save it in --out)")
+    parser.add_argument("--realtime-rate", type=float, default=1.0,
+                        help="pacing: 1 is real time (default), 0 as fast as the machine goes")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="quit after S seconds (default: run until Ctrl-C or Stop)")
+    parser.add_argument("--sound", choices=("auto", "on", "off"), default="auto",
+                        help="play the melody's notes: auto (where there is a sound card; otherwise each "
+                             "episode's melody is written to a WAV file in --out), on, off")
+
+
+def run(args) -> int:
+    from ..io import load_model
+    from ..live.session import LiveSession, learn_skill
+    from ..skill import Skill
+
+    setup_logging(args.verbose)
+    if args.time is not None and not 0.0 <= args.time <= 1.0:
+        raise ValueError(f"--time must lie in [0, 1], got {args.time}")
+    if args.port is not None and not 1024 <= args.port <= 65535:
+        raise ValueError(f"--port must be in 1024..65535, got {args.port}")
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.model is not None:
+        skill = Skill.load(args.model)
+        written_for = load_model(args.model)[2].get("task")
+        if written_for not in (None, args.task):
+            raise ValueError(f"{args.model} holds a skill of the {written_for} task, not of the {args.task} task")
+        say(f"loaded {args.model}: K = {skill.n_states} states")
+    else:
+        t0 = time.perf_counter()
+        skill = learn_skill(args.task, progress=True, seed=args.seed)
+        path = skill.save(args.out / f"live_{args.task.replace('-', '_')}_model.npz", {"task": args.task})
+        say(f"learned K = {skill.n_states} states in {time.perf_counter() - t0:.1f} s; saved {path} "
+            f"(next time: --model {path})")
+    sound = {"auto": None, "on": True, "off": False}[args.sound]
+    session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port,
+                          realtime_rate=args.realtime_rate, out=args.out, log=say, sound=sound)
+    session.start(wall_time=args.duration)
+    try:
+        url = session.wait_ready(timeout=600)
+        say(f"open {url} in a browser (Controls at its top right); Ctrl-C or Stop to quit")
+        while session.is_running():
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        say("stopping")
+        session.request_stop()
+    stats = session.join(timeout=30)
+    say(f"simulated {stats.simulated:.1f} s in {stats.wall:.1f} s (real-time factor {stats.real_time_factor:.2f}), "
+        f"{len(stats.episodes)} episodes")
+    return 0
+
+
+COMMAND = Command("live", "a live Meshcat session: hold, push and switch the weighting in the browser, in real time",
+                  add_arguments, run, description=__doc__)
