@@ -415,13 +415,13 @@ def test_a_robot_session_holds_the_hand_within_a_centimetre(meshcat):
     session = LiveSession("railway", skill, realtime_rate=0.0)
     stats = session.run(on_tick=script)
     held = [f for f in session.frames() if f.held]
-    assert len(held) > 20
+    assert len(held) >= 0.9 / session.setup.view.period          # a second of frames
     assert max(np.linalg.norm(f.position - f.grab_point) for f in held) < 0.01
     assert stats.episodes[-1].notes["track"] == "on track"
     assert [f for f in session.frames() if not f.derailed]
 
 
-def test_a_melody_session_lights_a_button_while_it_is_pressed():
+def test_a_melody_session_lights_a_button_while_it_is_pressed(tmp_path):
     from hsmm_drake.scenes.melody import BUTTON_TOP, BUTTON_XY, MelodyTask
     from hsmm_drake.scenes.station import make_wam_station
 
@@ -429,7 +429,7 @@ def test_a_melody_session_lights_a_button_while_it_is_pressed():
     start = station.GetOutputPort("wam.tip_position").Eval(station.CreateDefaultContext())
     above = np.array([*BUTTON_XY["button_white"], BUTTON_TOP + 0.05])
     skill = _line_skill(start, [0.0, 0.0, -0.09], seconds=1.0, via=above)   # over the white cap, then down
-    session = LiveSession("melody", skill, realtime_rate=0.0, sound=False)
+    session = LiveSession("melody", skill, realtime_rate=0.0, sound=False, out=tmp_path)
     session.run(on_tick=Script((2.5, "Stop")))
     meshcat, view = session.meshcat, session.setup.view
     for path in ("/live/lights/button_white", "/live/gaussians/0", "/live/demos/0", "/live/bars/bar/2",
@@ -438,7 +438,9 @@ def test_a_melody_session_lights_a_button_while_it_is_pressed():
     frames = session.frames()
     assert any(f.pressed[0] == 1 for f in frames) and all(f.pressed[1:].sum() == 0 for f in frames)
     assert view._sent["/live/lights/button_white"] == bool(frames[-1].pressed[0] == 1)
-    assert session.stats.episodes[-1].notes["presses"].startswith("white")
+    notes = session.stats.episodes[-1].notes
+    assert notes["presses"].startswith("white")
+    assert (tmp_path / "live_melody_episode1.wav").stat().st_size > 1000 and notes["wav"].endswith(".wav")
 
 
 def test_build_live_refuses_a_skill_of_the_wrong_dimension(planar_skill, meshcat):

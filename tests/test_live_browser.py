@@ -76,7 +76,7 @@ def test_a_person_holds_the_s_shape_in_a_real_browser(skill, tmp_path):
                 lambda: np.linalg.norm(latest().position - grabbed.grab_point) > TOLERANCE * span and latest(),
                 30, "the point moving on")
             held = [f for f in session.frames() if f.held and grabbed.t <= f.t < released.t]
-            assert len(held) >= 25                                     # 1 s at 30 frames/s
+            assert len(held) >= 0.9 / session.setup.view.period          # a second of frames
             assert all(np.linalg.norm(f.grab_point - grabbed.grab_point) == 0 for f in held)
             assert max(np.linalg.norm(f.position - f.grab_point) for f in held) <= TOLERANCE * span
             assert moved.t >= released.t and moved.label == "HSMM"

@@ -56,6 +56,8 @@ SELECTOR = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm")
 KNOB_LABEL = "knob"
 DEFAULT_WEIGHTING = {"s-shape": "hsmm", "melody": "thsmm", "railway": "gmm"}
 """What each task starts with: the paper's subject for the S-shape, the right one for each robot task."""
+LIVE_ZOOM = 0.8
+"""The live view's camera stands this fraction of the task camera's distance from its target."""
 DELAY_WINDOW = 3.0
 """s of the reference path ahead of the last progress searched by the TaskClock."""
 
@@ -255,17 +257,19 @@ def _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank,
     add_force_sources(builder, station, [hand])
     monitors = robot.add_monitors(builder, station)
     embedding = Embedding(3)
+    target = np.asarray(scenario.camera_target, float)
+    camera = target + LIVE_ZOOM * (np.asarray(scenario.camera_position, float) - target)   # a little closer
     if task == "melody":
         from ..scenes.melody import BUTTON_TOP, BUTTON_XY
 
-        layout = layout_facing(scenario.camera_position, scenario.camera_target, text_offset=(-0.5, 0.3),
+        layout = layout_facing(camera, target, text_offset=(-0.5, 0.3),
                                bars_offset=(-0.5, -0.3), text_height=0.018, bar_width=0.012, bar_height=0.12,
                                hand_radius=0.03, push_length=0.12, depth=0.5)
         names = monitors["buttons"].button_names
         lights = ButtonLights(tuple(names), tuple((*BUTTON_XY[n], BUTTON_TOP) for n in names))
         view = LiveView(meshcat, embedding, layout, skill.n_states, selector.labels, buttons=lights, notes=notes)
     else:
-        layout = layout_facing(scenario.camera_position, scenario.camera_target, text_offset=(-0.45, 0.27),
+        layout = layout_facing(camera, target, text_offset=(-0.45, 0.27),
                                bars_offset=(-0.45, -0.27), text_height=0.016, bar_width=0.011, bar_height=0.11,
                                hand_radius=0.03, push_length=0.12, depth=0.45)
         view = LiveView(meshcat, embedding, layout, skill.n_states, selector.labels, track=monitors["track"].track,

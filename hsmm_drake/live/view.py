@@ -34,6 +34,8 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from .. import _validate
 
 PREFIX = "/live"
+TRAIL_PIECE = 32
+"""Points per piece of the trail (see :meth:`LiveView._draw_trail`)."""
 TRAIL_COLOUR = Rgba(0.85, 0.10, 0.10, 1.0)
 DEMO_COLOUR = Rgba(0.35, 0.35, 0.35, 1.0)
 HAND_COLOUR = Rgba(1.0, 0.55, 0.0, 0.8)
@@ -300,7 +302,7 @@ class LiveView(LeafSystem):
     """
 
     def __init__(self, meshcat: Meshcat, embedding: Embedding, layout: Layout, n_states: int,
-                 labels: Sequence[str], period: float = 1.0 / 30.0, text_period: float = 0.2,
+                 labels: Sequence[str], period: float = 1.0 / 20.0, text_period: float = 0.2,
                  buttons: ButtonLights | None = None, track=None, train_state_size: int = 4,
                  notes: NotePlayer | None = None, max_trail: int = 3000):
         super().__init__()
@@ -326,6 +328,11 @@ class LiveView(LeafSystem):
         self.DeclareInitializationPublishEvent(self._initialize)
         right, up = layout.axes
         self._text = StrokeText(layout.text_origin, right, up, layout.text_height)
+        step = 1.5 * layout.bar_width
+        self._bar_rotation = RotationMatrix(np.column_stack([right, np.cross(up, right), up]))
+        self._bar_feet = [np.asarray(layout.bars_origin, float) + (i * step + 0.5 * layout.bar_width) * right
+                          for i in range(k)]
+        self._up = up
         self._listeners: list[Callable[[LiveFrame], None]] = []
         self._draw_fixed()
         self.clear()
@@ -361,6 +368,7 @@ class LiveView(LeafSystem):
     def clear(self) -> None:
         """Forgets the trail and what was last sent (the next publish redraws everything)."""
         self._trail: list[np.ndarray] = []
+        self._trail_points = 0
         self._sent: dict[str, object] = {}
         self._text_time = -np.inf
 
@@ -375,6 +383,24 @@ class LiveView(LeafSystem):
         name = f"{label} lam={lam:.2f}" if label == "knob" else label
         line = f"{name}   t {elapsed:5.1f} s   held {held:4.1f} s   delay {delay:+5.1f} s"
         return line + ("   DERAILED" if derailed else "")
+
+    def _draw_trail(self, p) -> None:
+        """Appends ``p`` to the trail. The trail is sent in pieces of :data:`TRAIL_PIECE` segments:
+        only the last piece changes, so a publish costs the same however long the trail is (the
+        view keeps only that piece). Past ``max_trail`` points the oldest pieces are deleted."""
+        self._trail.append(p)
+        self._trail_points += 1
+        segments = self._trail_points - 1
+        if segments < 1:
+            return
+        piece = (segments - 1) // TRAIL_PIECE
+        self._meshcat.SetLine(f"{PREFIX}/trail/{piece}", np.asfortranarray(np.array(self._trail).T), 4.0,
+                              TRAIL_COLOUR)
+        if segments % TRAIL_PIECE == 0:                             # the piece is full: the next starts here
+            self._trail = [p]
+            oldest = piece - self._max_trail // TRAIL_PIECE
+            if oldest >= 0:
+                self._meshcat.Delete(f"{PREFIX}/trail/{oldest}")
 
     def _initialize(self, context):
         self.clear()
@@ -392,14 +418,11 @@ class LiveView(LeafSystem):
         grab = self._grab.Eval(context)
         push = self._push.Eval(context)
         p = emb.point(x)
-        if self._trail and context.get_time() < self._sent.get("t", -np.inf):
+        if self._trail_points and context.get_time() < self._sent.get("t", -np.inf):
             self.clear()
+            m.Delete(f"{PREFIX}/trail")
         self._sent["t"] = context.get_time()
-        self._trail.append(p)
-        if len(self._trail) > self._max_trail:
-            self._trail = self._trail[::2]
-        if len(self._trail) >= 2:
-            m.SetLine(f"{PREFIX}/trail", np.asfortranarray(np.array(self._trail).T), 4.0, TRAIL_COLOUR)
+        self._draw_trail(p)
         if emb.n_dims == 2:
             m.SetTransform(f"{PREFIX}/point", RigidTransform(p))
         self._set_visible(f"{PREFIX}/hand", held)
@@ -411,16 +434,13 @@ class LiveView(LeafSystem):
             tip = p + lay.push_length * emb.vector(push) / 30.0
             m.SetLine(f"{PREFIX}/push", np.asfortranarray(np.column_stack([p, tip])), 6.0, PUSH_COLOUR)
             self._sent[f"{PREFIX}/push"] = True
-        right, up = lay.axes
-        origin = np.asarray(lay.bars_origin, float)
-        step = 1.5 * lay.bar_width
         for i, hi in enumerate(h):
-            height = max(float(hi), 1e-3) * lay.bar_height
+            height = lay.bar_height * max(round(float(hi), 2), 1e-3)        # 1 %: what the eye sees
             path = f"{PREFIX}/bars/bar/{i}"
-            X = RigidTransform(RotationMatrix(np.column_stack([right, np.cross(up, right), up])),
-                               origin + (i * step + 0.5 * lay.bar_width) * right + 0.5 * height * up)
-            m.SetTransform(path, X)
-            m.SetProperty(f"{path}/box", "scale", [1.0, 1.0, height])
+            if self._sent.get(path) != height:
+                m.SetTransform(path, RigidTransform(self._bar_rotation, self._bar_feet[i] + 0.5 * height * self._up))
+                m.SetProperty(f"{path}/box", "scale", [1.0, 1.0, height])
+                self._sent[path] = height
         pressed = np.zeros(0)
         if self._pressed is not None:
             pressed = self._pressed.Eval(context)
