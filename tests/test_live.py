@@ -417,7 +417,7 @@ def test_a_robot_session_holds_the_hand_within_a_centimetre(meshcat):
     held = [f for f in session.frames() if f.held]
     assert len(held) >= 0.9 / session.setup.view.period          # a second of frames
     assert max(np.linalg.norm(f.position - f.grab_point) for f in held) < 0.01
-    assert stats.episodes[-1].notes["track"] == "on track"
+    assert stats.episodes[-1].notes["train"] == "on track"
     assert [f for f in session.frames() if not f.derailed]
 
 

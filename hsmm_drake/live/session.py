@@ -58,6 +58,8 @@ DEFAULT_WEIGHTING = {"s-shape": "hsmm", "melody": "thsmm", "railway": "gmm"}
 """What each task starts with: the paper's subject for the S-shape, the right one for each robot task."""
 LIVE_ZOOM = 0.8
 """The live view's camera stands this fraction of the task camera's distance from its target."""
+MAX_LAG = 0.25
+"""s the simulation may fall behind the wall clock before its pacing starts afresh (no fast-forward)."""
 DELAY_WINDOW = 3.0
 """s of the reference path ahead of the last progress searched by the TaskClock."""
 
@@ -367,6 +369,7 @@ class LiveSession:
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._episode = 1
+        self._pace_from = None
 
     # -- for the user (any thread) ------------------------------------------------------------------
     def frames(self) -> list[LiveFrame]:
@@ -460,7 +463,7 @@ class LiveSession:
             end = setup.duration + self._held(context)
             target = min(t + self.chunk, end) if end > t else t + self.chunk
             w0 = time.perf_counter()
-            sim.ResetStatistics()        # pace each chunk from now: after a stall, no fast-forward to catch up
+            self._limit_catch_up(w0, t)
             sim.AdvanceTo(target)
             self.stats.wall += time.perf_counter() - w0
             self.stats.simulated += context.get_time() - t
@@ -484,6 +487,17 @@ class LiveSession:
                 break
         return self.stats
 
+    def _limit_catch_up(self, wall: float, t: float) -> None:
+        """Drake paces from the last ``Initialize`` or ``ResetStatistics``: once behind, it runs
+        flat out until it has caught up. A live user would see that as a fast-forward, so once
+        the simulation is more than :data:`MAX_LAG` behind the wall clock the pacing starts
+        afresh from now."""
+        if self.realtime_rate <= 0:
+            return
+        if self._pace_from is None or (wall - self._pace_from[0]) * self.realtime_rate - (t - self._pace_from[1]) > MAX_LAG:
+            self.simulator.ResetStatistics()
+            self._pace_from = (wall, t)
+
     def _held(self, context) -> float:
         clock = self.setup.clock
         return float(clock.GetOutputPort("clock").Eval(clock.GetMyContextFromRoot(context))[1])
@@ -504,6 +518,7 @@ class LiveSession:
                 system.FindMutableLog(context).Clear()
         context.SetTime(0.0)
         sim.Initialize()
+        self._pace_from = None
         self._episode += 1
 
     def _finish(self, how: str) -> None:
@@ -528,7 +543,7 @@ class LiveSession:
         elif setup.task == "railway":
             derailment = setup.monitors["track"].derailment(context)
             deviation = setup.monitors["track"].max_deviation(context)[0]
-            notes["track"] = ("on track" if derailment is None else
+            notes["train"] = ("on track" if derailment is None else
                               f"DERAILED at t {derailment[0]:.2f} s, s {derailment[1]:.3f} m")
             notes["max lateral deviation"] = f"{1000 * deviation:.0f} mm"
         else:

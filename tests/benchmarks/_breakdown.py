@@ -73,12 +73,13 @@ class Breakdown:
 
 
 @contextlib.contextmanager
-def instrument():
-    """Within the block, systems built from the project's classes are timed; yields the
-    :class:`Breakdown`. Build the diagram inside the block (callbacks bind at declaration)."""
+def instrument(classes: dict | None = None):
+    """Within the block, systems built from the project's classes (or ``classes``: label ->
+    class) are timed; yields the :class:`Breakdown`. Build the diagram inside the block
+    (callbacks bind at declaration)."""
     breakdown = Breakdown()
     saved = []
-    for label, cls in _systems().items():
+    for label, cls in (_systems() if classes is None else classes).items():
         for name, value in list(vars(cls).items()):
             if callable(value) and not isinstance(value, (staticmethod, classmethod, type)) \
                     and not name.startswith("__"):

@@ -20,7 +20,6 @@ Without --models DIR (holding live_<task>_model.npz or <task>_model.npz) the ski
 
 import argparse
 import collections
-import contextlib
 import json
 import platform
 import sys
@@ -30,7 +29,7 @@ from pathlib import Path
 
 import msgpack
 
-from _breakdown import Breakdown
+from _breakdown import instrument
 
 from hsmm_drake.live.session import LiveSession, learn_skill
 from hsmm_drake.skill import Skill
@@ -81,8 +80,8 @@ def episode(task, skill, rate=0.0, browser=False, on_tick=None):
     return session.stats, session
 
 
-@contextlib.contextmanager
-def instrument():
+def live_systems() -> dict:
+    """The Python systems of a live session, for :func:`_breakdown.instrument`."""
     from hsmm_drake.live.controls import ControlPanel
     from hsmm_drake.live.systems import LiveHand, LivePoint, SwitchableWeighter, TaskClock
     from hsmm_drake.live.view import LiveView
@@ -91,21 +90,10 @@ def instrument():
     from hsmm_drake.systems.controller import CartesianCompliantController
     from hsmm_drake.systems.track_monitor import TrackMonitor
 
-    classes = {"controller": CartesianCompliantController, "weighter (all filters)": SwitchableWeighter,
-               "bank": LinearSystemBank, "hand": LiveHand, "point": LivePoint, "controls (Meshcat reads)": ControlPanel,
-               "clock": TaskClock, "view (Meshcat writes)": LiveView, "button monitor": ButtonMonitor,
-               "track monitor": TrackMonitor}
-    breakdown, saved = Breakdown(), []
-    for label, cls in classes.items():
-        for name, value in list(vars(cls).items()):
-            if callable(value) and not isinstance(value, (staticmethod, classmethod, type)) and not name.startswith("__"):
-                saved.append((cls, name, value))
-                setattr(cls, name, breakdown.wrap(label, value))
-    try:
-        yield breakdown
-    finally:
-        for cls, name, value in saved:
-            setattr(cls, name, value)
+    return {"controller": CartesianCompliantController, "weighter (all filters)": SwitchableWeighter,
+            "bank": LinearSystemBank, "hand": LiveHand, "point": LivePoint, "controls (Meshcat reads)": ControlPanel,
+            "clock": TaskClock, "view (Meshcat writes)": LiveView, "button monitor": ButtonMonitor,
+            "track monitor": TrackMonitor}
 
 
 def main(argv=None):
@@ -137,7 +125,7 @@ def main(argv=None):
             stats, _ = episode(task, skill, rate=1.0, browser=args.browser)
             row["paced_rate"] = stats.real_time_factor
         if args.breakdown:
-            with instrument() as breakdown:
+            with instrument(live_systems()) as breakdown:
                 stats, _ = episode(task, skill)
             row["breakdown"] = breakdown.report(stats.wall, round(stats.simulated / 0.002))
         rows[task] = row
