@@ -450,7 +450,8 @@ def test_build_live_refuses_a_skill_of_the_wrong_dimension(planar_skill, meshcat
         build_live("piano", planar_skill, meshcat)
     with pytest.raises(ValueError, match="lam"):
         build_live("s-shape", planar_skill, meshcat, lam=1.5)
-    assert reference_path(planar_skill).shape == (100, 2)
+    reference = reference_path(planar_skill)
+    assert 80 < len(reference) <= 100 and reference.shape[1] == 2
 
 
 # ---- the command line ------------------------------------------------------------------------------

@@ -107,14 +107,19 @@ def reference_paths(skill: Skill) -> list[np.ndarray]:
     return [skill.rollout("thsmm")[0]]
 
 
-def reference_path(skill: Skill) -> np.ndarray:
-    """(n_steps, D): the mean of :func:`reference_paths`, each resampled to the mean length."""
+def reference_path(skill: Skill, rest: float = 0.005) -> np.ndarray:
+    """(n, D): the mean of :func:`reference_paths`, each resampled to the mean length, without the
+    rest at its end (the samples after it last comes within ``rest`` x its span of its end point:
+    a teacher who waits there, a movement that creeps in), so that arriving means reaching it."""
     paths = reference_paths(skill)
     n = int(round(np.mean([len(x) for x in paths])))
     u = np.linspace(0.0, 1.0, n)
     resampled = [np.column_stack([np.interp(u, np.linspace(0.0, 1.0, len(x)), x[:, j]) for j in range(x.shape[1])])
                  for x in paths]
-    return np.mean(resampled, axis=0)
+    mean = np.mean(resampled, axis=0)
+    far = np.linalg.norm(mean - mean[-1], axis=1) > rest * np.linalg.norm(np.ptp(mean, axis=0))
+    moving = np.flatnonzero(far)
+    return mean[:moving[-1] + 2] if len(moving) else mean[:1]
 
 
 @dataclass(frozen=True)
@@ -438,9 +443,13 @@ class LiveSession:
             raise ValueError(f"cannot start Meshcat{'' if self.port is None else f' on port {self.port}'}: "
                              f"{err}") from None
         try:
-            notes = NotePlayer() if self.task == "melody" and self.sound is not False else None
-            if notes is not None and self.sound is None and not notes.available:
-                notes = None
+            notes = None
+            if self.task == "melody" and self.sound is not False:
+                player = NotePlayer()
+                if player.available:
+                    notes = player
+                elif self.sound:
+                    self.log("no sound card here (aplay, /dev/snd): each episode's melody goes to a WAV file")
             self._notes = notes
             self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes)
             self.setup.view.add_listener(self._on_frame)
