@@ -379,7 +379,10 @@ def test_a_session_restarts_when_the_task_ends(planar_skill):
     assert [e.ended for e in stats.episodes] == ["task end", "task end"]
     assert stats.episodes[0].duration == pytest.approx(session.setup.duration, abs=1e-6)
     assert float(stats.episodes[0].notes["distance to the goal"]) < 1.0
-    assert session.frames()[-1].t < session.frames()[-2].t or session.frames()[-1].t < 0.1   # restarted
+    frames = session.frames()
+    assert frames[0].episode == 1 and frames[-1].episode == 2
+    restart = next(f for f in frames if f.episode == 2)
+    assert restart.t == 0.0 and np.allclose(restart.position, planar_skill.start)     # from the start again
 
 
 def test_a_background_session_reports_its_url_and_stops_on_request(planar_skill):

@@ -56,9 +56,9 @@ def test_a_person_holds_the_s_shape_in_a_real_browser(skill, tmp_path):
             latest = session.latest
 
             for attempt in range(3):            # hold while the point is still on its way
-                episodes = len(session.stats.episodes)
+                episode = latest().episode
                 page.click("Reset")             # a fresh start: the point leaves the top of the S
-                page.wait_for(lambda: len(session.stats.episodes) > episodes and latest().t > 0.8, 30,
+                page.wait_for(lambda: latest().episode > episode and latest().t > 0.8, 30,
                               "the point under way after Reset")
                 page.click("Hold")
                 grabbed = page.wait_for(lambda: latest().held and latest(), 30, "the point held")

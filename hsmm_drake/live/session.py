@@ -426,6 +426,7 @@ class LiveSession:
 
     # -- the loop (the Meshcat thread) --------------------------------------------------------------
     def _on_frame(self, frame: LiveFrame) -> None:
+        frame.episode = self._episode
         with self._lock:
             self._frames.append(frame)
 
@@ -480,15 +481,16 @@ class LiveSession:
             if stop or self._stop.is_set():
                 self._finish("stop")
                 break
+            ended = None
             if resets != resets_seen:
-                resets_seen = resets
-                self._finish("reset")
-                self.reset()
+                resets_seen, ended = resets, "reset"
             elif context.get_time() >= setup.duration + self._held(context) - 1e-9:
-                self._finish("task end")
+                ended = "task end"
+            if ended is not None:
+                self._finish(ended)
+                if episodes is not None and len(self.stats.episodes) >= episodes:
+                    break
                 self.reset()
-            if episodes is not None and len(self.stats.episodes) >= episodes:
-                break
             if on_tick is not None:
                 on_tick(self)
             if wall_time is not None and time.perf_counter() - started >= wall_time:
@@ -526,9 +528,9 @@ class LiveSession:
             if isinstance(system, VectorLogSink):
                 system.FindMutableLog(context).Clear()
         context.SetTime(0.0)
+        self._episode += 1
         sim.Initialize()
         self._pace_from = None
-        self._episode += 1
 
     def _finish(self, how: str) -> None:
         setup, context = self.setup, self.simulator.get_context()

@@ -272,6 +272,8 @@ class LiveFrame:
     pressed: np.ndarray = field(default_factory=lambda: np.zeros(0))
     derailed: bool = False
     push_force: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    episode: int = 0
+    """Which run of the task (set by the session: 1, then one more after each restart)."""
 
 
 @dataclass(frozen=True)
