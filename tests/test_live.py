@@ -7,6 +7,7 @@ A click is what the page sends when a person clicks: a websocket message, inject
 Meshcat.
 """
 
+import gc
 import warnings
 
 import msgpack
@@ -393,6 +394,9 @@ def test_a_background_session_reports_its_url_and_stops_on_request(planar_skill)
     session.request_stop()
     stats = session.join(timeout=30)
     assert not session.is_running() and stats.real_time_factor == pytest.approx(1.0, abs=0.5)
+    assert session.meshcat is None and session.setup is None       # released in its own thread
+    del session
+    gc.collect()                                                    # nothing Meshcat is left to die here
 
 
 def _line_skill(start, direction, seconds=2.0, dt=0.02, via=None):
@@ -408,7 +412,6 @@ def _line_skill(start, direction, seconds=2.0, dt=0.02, via=None):
 
 
 def test_a_robot_session_holds_the_hand_within_a_centimetre(meshcat):
-    from hsmm_drake.railway import DEFAULT_TRACK  # noqa: F401  (the track exists)
     from hsmm_drake.scenes.railway_task import track
 
     railway = track()

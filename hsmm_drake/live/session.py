@@ -30,7 +30,6 @@ On the robot Hold is the experiments' spring-damper on the hand, Push a force on
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 import time
 from collections import deque
@@ -259,8 +258,8 @@ def _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank,
     scenario = robot.scenario()
     station = builder.AddNamedSystem("station", make_wam_station(scenario, meshcat))
     plant = plant_of(station)
-    hand = builder.AddNamedSystem("hand", LiveHand(plant, end_effector_frame(plant, scenario),
-                                                   scenario.control_period))
+    hand = builder.AddNamedSystem("hand", LiveHand(plant, end_effector_frame(plant, scenario), panel.period,
+                                                   offset=scenario.control_period))
     add_force_sources(builder, station, [hand])
     monitors = robot.add_monitors(builder, station)
     embedding = Embedding(3)
@@ -398,9 +397,22 @@ class LiveSession:
             except BaseException as err:        # reported by join()
                 self.error = err
                 self.ready.set()
+            finally:
+                self.release()
         self._thread = threading.Thread(target=target, name=f"hsmm_drake live {self.task}", daemon=True)
         self._thread.start()
         return self._thread
+
+    def release(self) -> None:
+        """Drops the session's Drake objects (the diagram, the simulator, the Meshcat), so that
+        the Meshcat is destroyed here: Drake aborts the process when a Meshcat is destroyed in
+        another thread than the one that made it. The background session does this as it ends;
+        the frames and the statistics stay."""
+        import gc
+
+        self.simulator = self.setup = self.meshcat = None
+        self._notes = None
+        gc.collect()
 
     def is_running(self) -> bool:
         """Whether the background session (:meth:`start`) is still going."""

@@ -168,7 +168,10 @@ class LiveHand(LeafSystem):
     hold began (the anchor, latched by the first update after the input rose) with the
     spring-damper of the experiments' holds (:class:`~hsmm_drake.systems.perturbation.PerturbationForceSource`),
     F = k (p_a - p_E) - c v_E; the ``push_force`` input (3, N, world) adds to it. Until the
-    anchor is latched (one control period) the hold is the damper alone.
+    anchor is latched the hold is the damper alone. The latch runs every ``period`` from
+    ``offset``: in a live session the panel's period, one control period after each read of the
+    panel, so that the anchor is latched 2 ms after the click is read, at a tenth of the cost of
+    a check every control period.
 
     Input ports: ``body_poses``, ``body_spatial_velocities`` (the plant's), ``hold`` (1),
     ``push_force`` (3). Output ports: ``spatial_forces`` (for the plant's applied spatial force
@@ -178,9 +181,10 @@ class LiveHand(LeafSystem):
     """
 
     def __init__(self, plant: MultibodyPlant, end_effector_frame: str | Frame, period: float = 0.002,
-                 stiffness: float = HOLD_STIFFNESS, damping: float = HOLD_DAMPING):
+                 stiffness: float = HOLD_STIFFNESS, damping: float = HOLD_DAMPING, offset: float = 0.0):
         super().__init__()
         self.period = _validate.real("period", period, low=0.0, low_open=True)
+        self.offset = _validate.real("offset", offset, low=0.0)
         self.stiffness = _validate.real("stiffness", stiffness, low=0.0, low_open=True)
         self.damping = _validate.real("damping", damping, low=0.0)
         frame = end_effector_frame if isinstance(end_effector_frame, Frame) else find_frame(plant, end_effector_frame)
@@ -196,7 +200,7 @@ class LiveHand(LeafSystem):
         self._push = self.DeclareVectorInputPort("push_force", 3)
         self._anchor = self.DeclareDiscreteState(np.zeros(3))
         self._latched = self.DeclareDiscreteState(np.zeros(1))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._latch)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._latch)
         self._force = self.DeclareCacheEntry(
             "force", ValueProducer(allocate=AbstractValue.Make(np.zeros(3)).Clone, calc=self._calc_force),
             prerequisites_of_calc={self.xd_ticket()} | {self.input_port_ticket(p.get_index()) for p in
