@@ -462,7 +462,7 @@ def test_build_live_refuses_a_skill_of_the_wrong_dimension(planar_skill, meshcat
 
 # ---- the command line ------------------------------------------------------------------------------
 
-def test_the_live_command(planar_skill, tmp_path, capsys):
+def test_the_live_command(planar_skill, meshcat, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["live", "--help"])
     text = capsys.readouterr().out
@@ -480,3 +480,6 @@ def test_the_live_command(planar_skill, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["live", "--task", "s-shape", "--weighting", "gmm", "--time", "0.5"])
     assert "not allowed with" in capsys.readouterr().err
+    busy = str(meshcat.port())                                      # a port this test's Meshcat holds
+    assert main(["live", "--task", "s-shape", "--model", str(model), "--port", busy, "--duration", "1"]) == 2
+    assert f"cannot start Meshcat on port {busy}" in capsys.readouterr().err
