@@ -22,13 +22,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
 from .. import _validate
 from ..models import find_frame
+from ..systems._forces import forces_at_point
 from ..systems.perturbation import PerturbationConfig
 from ..weighting import Weighting
 
@@ -244,14 +244,7 @@ class LiveHand(LeafSystem):
 
     def _calc_spatial_forces(self, context, output):
         F = self._force.Eval(context)
-        if not F.any():
-            output.set_value([])
-            return
-        applied = ExternallyAppliedSpatialForce()
-        applied.body_index = self._body
-        applied.p_BoBq_B = self._p_BE
-        applied.F_Bq_W = SpatialForce(np.zeros(3), F)
-        output.set_value([applied])
+        output.set_value(forces_at_point(self._body, self._p_BE, F))
 
 
 class LivePoint(LeafSystem):

@@ -23,12 +23,12 @@ from typing import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from hsmm_drake.models import find_frame
+from hsmm_drake.systems._forces import forces_at_point
 
 KINDS = ("hold", "push", "slow_down", "displacement")
 ANCHORED = ("hold", "displacement")
@@ -241,14 +241,7 @@ class PerturbationForceSource(LeafSystem):
 
     def _calc_spatial_forces(self, context, output):
         F = self._force.Eval(context)
-        if not F.any():
-            output.set_value([])
-            return
-        applied = ExternallyAppliedSpatialForce()
-        applied.body_index = self._body
-        applied.p_BoBq_B = self._p_BE
-        applied.F_Bq_W = SpatialForce(np.zeros(3), F)
-        output.set_value([applied])
+        output.set_value(forces_at_point(self._body, self._p_BE, F))
 
     def _calc_force_output(self, context, output):
         output.SetFromVector(self._force.Eval(context))

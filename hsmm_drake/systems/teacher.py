@@ -21,13 +21,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import AbstractParameterIndex, LeafSystem, ValueProducer
 from pydrake.trajectories import PiecewisePolynomial
 
 from hsmm_drake.models import find_frame
+from hsmm_drake.systems._forces import forces_at_point
 
 
 @dataclass
@@ -237,11 +237,4 @@ class GuidingHand(LeafSystem):
 
     def _calc_spatial_forces(self, context, output):
         wrench = self._wrench.Eval(context)
-        if not wrench.any():
-            output.set_value([])
-            return
-        applied = ExternallyAppliedSpatialForce()
-        applied.body_index = self._body
-        applied.p_BoBq_B = self._p_BE
-        applied.F_Bq_W = SpatialForce(wrench[:3], wrench[3:])
-        output.set_value([applied])
+        output.set_value(forces_at_point(self._body, self._p_BE, wrench[3:], wrench[:3]))
