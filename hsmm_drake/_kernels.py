@@ -21,10 +21,26 @@ except ImportError:   # pragma: no cover - exercised only without numba
     HAVE_NUMBA = False
 
 TINY = 1e-300
+NEGATIVE_WEIGHT = 1e-9
+"""blend_velocity accepts weights down to -NEGATIVE_WEIGHT (rounding of a normalisation)."""
 MAX_EXP = 700.0
 
 
 # ---- numpy versions ------------------------------------------------------------------------
+def blend_velocity_numpy(rows, b, goal, radius, x, h, out):
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(h)) and h.min() >= -NEGATIVE_WEIGHT):
+        out[:] = np.nan
+        return False
+    if radius > 0.0:
+        d = math.sqrt(float(np.dot(x - goal, x - goal)))
+        if d < radius:
+            s = min(1.0, 2.0 * (radius - d) / radius)
+            h = (1.0 - s) * h
+            h[-1] += s
+    out[:] = h @ ((rows @ x).reshape(b.shape) + b)
+    return True
+
+
 def log_gauss_numpy(x, means, chol_inv, log_norm):
     z = np.matmul(chol_inv, (x - means)[:, :, None])
     return log_norm - 0.5 * (z * z).sum(axis=(1, 2))
@@ -75,6 +91,36 @@ def hsmm_step_numpy(pred, log_b, transmat, pmf, ends_at):
 
 
 # ---- compiled loop versions -----------------------------------------------------------------
+def _blend_velocity_loops(rows, b, goal, radius, x, h, out):
+    """out = sum_k h'_k (A_k x + b_k), rows the (K D, D) stack of the A_k and h' the weights h
+    handed over to the last system within radius of goal (LinearSystems.blend_weights). Returns
+    whether x and h are finite and h >= -NEGATIVE_WEIGHT."""
+    K, D = b.shape
+    ok = True
+    for e in range(D):
+        ok = ok and math.isfinite(x[e])
+    for k in range(K):
+        ok = ok and math.isfinite(h[k]) and h[k] >= -NEGATIVE_WEIGHT
+    s = 0.0
+    if radius > 0.0:
+        d2 = 0.0
+        for e in range(D):
+            d2 += (x[e] - goal[e]) ** 2
+        d = math.sqrt(d2)
+        if d < radius:
+            s = min(1.0, 2.0 * (radius - d) / radius)
+    for e in range(D):
+        out[e] = 0.0
+    for k in range(K):
+        w = (1.0 - s) * h[k] + (s if k == K - 1 else 0.0)
+        for e in range(D):
+            f = 0.0
+            for c in range(D):
+                f += rows[k * D + e, c] * x[c]
+            out[e] += w * (f + b[k, e])
+    return ok
+
+
 def _log_gauss_loops(x, means, chol_inv, log_norm):
     k, d = means.shape
     out = np.empty(k)
@@ -191,6 +237,7 @@ if HAVE_NUMBA:
     hmm_advance = njit(cache=True)(_hmm_advance_loops)
     softmax = njit(cache=True)(_softmax_loops)
     _hsmm_step_compiled = njit(cache=True)(_hsmm_step_loops)
+    blend_velocity = njit(cache=True)(_blend_velocity_loops)
     _NO_OBS = np.zeros(1)
 
     def hsmm_step(pred, log_b, transmat, pmf, ends_at):
@@ -200,6 +247,7 @@ if HAVE_NUMBA:
 else:   # pragma: no cover
     log_gauss, hsmm_step = log_gauss_numpy, hsmm_step_numpy
     hmm_advance, softmax = hmm_advance_numpy, softmax_numpy
+    blend_velocity = blend_velocity_numpy
 
 
 # ---- EM forward-backward kernels (HSMM segments, HMM states): exact for any finite log-density ----

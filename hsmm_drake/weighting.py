@@ -58,7 +58,7 @@ def log_densities(gaussians: GaussianSet, x: np.ndarray) -> np.ndarray:
     quadratic forms; a state farther by a factor above 1.8 gets -inf).
     """
     log_b = gaussians.log_pdf_one(x)
-    if np.max(log_b) > -np.inf:
+    if log_b[0] > -np.inf or log_b.max() > -np.inf:       # the first test is the per-step fast path
         return log_b
     diff = x[None, :] - gaussians.means
     scale = np.max(np.abs(diff), axis=1, keepdims=True)

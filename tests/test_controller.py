@@ -283,9 +283,30 @@ def _random_law_inputs(rng, n=7):
     u, a_ff, tau_ff = rng.normal(size=3), rng.normal(size=3), rng.normal(size=n)
     gains = np.array([rng.uniform(0, 5), rng.uniform(0, 30), rng.uniform(1, 30), rng.uniform(0, 8),
                       rng.uniform(0, 1), rng.uniform(0, 3), rng.uniform(0, 2),
-                      float(rng.integers(2)), float(rng.integers(2))])
+                      float(rng.integers(2)), float(rng.integers(2))]
+                     + ([0.0, 0.0] if rng.integers(3) == 0 else sorted(rng.uniform(0.05, 1.0, 2))))
     effort = rng.uniform(1, 50, n)
-    return J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effort
+    speed_limit = rng.uniform(0.5, 2.0, n)      # |v| ~ 1: some joints below, inside, above [a, b]
+    return J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effort, speed_limit
+
+
+def test_speed_governor_brakes_joints_between_its_fractions_of_the_limit():
+    """The law with the governor equals the docstring's formula applied to the law without it."""
+    from hsmm_drake.systems._control_law import compliant_torque, compliant_torque_numpy
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        args = list(_random_law_inputs(rng))
+        gains, effort, limit, v = args[10], args[11], args[12], args[7]
+        gains[9:] = sorted(rng.uniform(0.05, 1.0, 2))
+        low, high = gains[9], gains[10]
+        free = gains.copy()
+        free[9:] = 0.0
+        for law in (compliant_torque, compliant_torque_numpy):
+            tau = law(*args[:10], free, effort, limit)
+            s = np.clip((np.abs(v) / limit - low) / (high - low), 0.0, 1.0)
+            np.testing.assert_allclose(law(*args), (1 - s) * tau - s * np.sign(v) * effort, rtol=1e-12, atol=1e-12)
+    v[:] = 2.0 * limit                         # beyond b: every joint braked with all its effort
+    np.testing.assert_array_equal(compliant_torque(*args), -effort)
 
 
 def test_compiled_control_law_equals_the_numpy_one_on_random_cases():

@@ -31,6 +31,30 @@ def test_bank_output_is_the_blended_field():
     assert bank.HasDirectFeedthrough(0, 0) and bank.HasDirectFeedthrough(1, 0)
 
 
+def test_compiled_blend_equals_numpy_and_the_literal_capture_formula():
+    """blend_velocity (numba) = blend_velocity_numpy = sum_i h'_i (A_i x + b_i), h' the weights
+    handed over to the last system within the capture radius, on random cases inside and beyond it."""
+    from hsmm_drake._kernels import blend_velocity, blend_velocity_numpy
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        K, D = rng.integers(1, 6), rng.integers(1, 4)
+        A, b = rng.normal(size=(K, D, D)), rng.normal(size=(K, D))
+        goal, radius = rng.normal(size=D), float(rng.choice([0.0, rng.uniform(0.1, 2.0)]))
+        x, h = goal + rng.normal(size=D), rng.dirichlet(np.ones(K))
+        d = np.linalg.norm(x - goal)
+        s = min(1.0, max(0.0, 2 * (radius - d) / radius)) if radius else 0.0
+        blended = (1 - s) * h + s * np.eye(K)[-1]
+        expected = sum(blended[i] * (A[i] @ x + b[i]) for i in range(K))
+        for kernel in (blend_velocity, blend_velocity_numpy):
+            out = np.empty(D)
+            assert kernel(A.reshape(K * D, D), b, goal, radius, x, h.copy(), out)
+            np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
+    for bad_x, bad_h in (([np.nan], [1.0]), ([0.0], [np.inf]), ([0.0], [-1e-6])):
+        for kernel in (blend_velocity, blend_velocity_numpy):
+            assert not kernel(np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1), 0.0, np.array(bad_x),
+                              np.array(bad_h), np.empty(1))
+
+
 def test_bank_rejects_mismatched_sizes():
     with pytest.raises(ValueError, match="b must have shape \\(4, 3\\)"):
         LinearSystemBank(np.zeros((4, 3, 3)), np.zeros((4, 2)))
@@ -122,12 +146,12 @@ def test_closed_loop_diagram_equals_a_plain_numpy_loop(name):
     X, H = reproduce(skill, make_weighting(name, model, **_options(name)), 60, [(10, 20)])
     w = make_weighting(name, model, **_options(name))
     x = model.means_[0] + 0.3
-    for n in range(1, 61):
-        h = w.step(x)
-        np.testing.assert_array_equal(X[n - 1], x)
-        np.testing.assert_array_equal(H[n - 1], h)
+    for n in range(1, 61):            # the reference loop follows the diagram's own states
+        h = w.step(X[n - 1])
+        np.testing.assert_allclose(X[n - 1], x, rtol=1e-12, atol=1e-14)   # the compiled blend sums
+        np.testing.assert_allclose(H[n - 1], h, rtol=1e-12, atol=1e-14)   # in another order
         if not 10 <= n <= 20:
-            x = x + 0.05 * (h @ (A @ x + b))
+            x = X[n - 1] + 0.05 * (h @ (A @ X[n - 1] + b))
 
 
 def test_systems_name_the_port_that_receives_a_non_finite_value():

@@ -57,6 +57,7 @@ Sample-count policy:
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import warnings
@@ -64,6 +65,8 @@ from dataclasses import dataclass
 from typing import Sequence, Union
 
 import numpy as np
+
+from .._kernels import blend_velocity
 
 __all__ = [
     "FORMULATIONS",
@@ -149,7 +152,9 @@ class LinearSystems:
 
     def __post_init__(self):
         K, D = np.shape(self.b)
-        object.__setattr__(self, "_rows", np.ascontiguousarray(np.reshape(self.A, (K * D, D))))
+        object.__setattr__(self, "_rows", np.ascontiguousarray(np.reshape(self.A, (K * D, D)), dtype=float))
+        goal = np.zeros(D) if self.goal is None else self.goal
+        object.__setattr__(self, "_goal", np.ascontiguousarray(goal, dtype=float))
 
     @property
     def n_systems(self) -> int:
@@ -186,14 +191,27 @@ class LinearSystems:
         out[-1] += s
         return out
 
-    def velocity_one(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
-        """Blended velocity at one point, x (D,) and h (K,) (no shape checks: the per-step path).
+    def velocity_into(self, x: np.ndarray, h: np.ndarray, out: np.ndarray) -> bool:
+        """Writes the blended velocity at one point (x (D,), h (K,), with the capture of
+        :meth:`blend_weights`) into ``out`` (D,); returns False if x or h is not finite or a
+        weight is negative (beyond rounding). No shape checks: the per-step path, one compiled
+        kernel (``hsmm_drake._kernels.blend_velocity``).
 
-        The Drake bank and :meth:`hsmm_drake.skill.Skill.rollout` both call this, so the numpy
+        The Drake bank and :meth:`hsmm_drake.skill.Skill.rollout` both come here, so the numpy
         reproduction and the diagram agree bit for bit.
         """
-        h = self.blend_weights(x, h)
-        return h @ ((self._rows @ x).reshape(self.b.shape) + self.b)
+        return blend_velocity(self._rows, self.b, self._goal, self.capture_radius, x, h, out)
+
+    def velocity_into_function(self):
+        """:meth:`velocity_into` as a function ``f(x, h, out) -> bool`` bound to these systems
+        without a Python frame of its own (the Drake bank's per-step call)."""
+        return functools.partial(blend_velocity, self._rows, self.b, self._goal, self.capture_radius)
+
+    def velocity_one(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """Blended velocity at one point (:meth:`velocity_into`, without the check)."""
+        out = np.empty(self.b.shape[1])
+        self.velocity_into(x, h, out)
+        return out
 
     def velocity(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Blended velocity ``sum_i h_i (A_i x + b_i)`` (with the capture of :meth:`blend_weights`).

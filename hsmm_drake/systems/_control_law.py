@@ -12,8 +12,10 @@ Arguments of both (n joints; arrays float64, C-contiguous):
     R, R_d (9,)    end-effector orientation and its target, row-major 3 x 3
     q, q0, v (n)   positions, posture target, velocities
     u, a_ff (3)    velocity command and clipped feed-forward acceleration
-    gains (9,)     [m, k_v, F_max, k_R, d_R, k_q, d_q, use_orientation, use_null_space]
+    gains (11,)    [m, k_v, F_max, k_R, d_R, k_q, d_q, use_orientation, use_null_space, a, b]
+                   (a, b: the speed governor's fractions of the velocity limits; b = 0: no governor)
     effort (n)     symmetric torque limits
+    speed_limit (n) joint velocity limits (> 0 where the governor is on)
 Returns tau (n). Raises ValueError if M or J M^-1 J^T is not positive definite.
 """
 
@@ -46,7 +48,28 @@ def _wrench(J, R, R_d, v, u, a_ff, gains):
     return wrench
 
 
-def compliant_torque_numpy(J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effort):
+def _govern(tau, v, gains, effort, speed_limit):
+    """The speed governor: tau_i -> (1 - s_i) tau_i - s_i sign(v_i) effort_i, with
+    s_i = clip((|v_i| / speed_limit_i - a) / (b - a), 0, 1) (in place; b = 0: unchanged)."""
+    low, high = gains[9], gains[10]
+    if high > 0.0:
+        for i in range(tau.shape[0]):
+            s = (abs(v[i]) / speed_limit[i] - low) / (high - low)
+            if s > 0.0:
+                s = min(s, 1.0)
+                tau[i] = (1.0 - s) * tau[i] - s * math.copysign(effort[i], v[i])
+    return tau
+
+
+def _govern_numpy(tau, v, gains, effort, speed_limit):
+    low, high = gains[9], gains[10]
+    if high > 0.0:
+        s = np.clip((np.abs(v) / speed_limit - low) / (high - low), 0.0, 1.0)
+        tau = (1.0 - s) * tau - s * np.sign(v) * effort
+    return tau
+
+
+def compliant_torque_numpy(J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effort, speed_limit):
     tau = tau_ff + J.T @ _wrench_numpy(J, R, R_d, v, u, a_ff, gains)
     if gains[8] > 0:
         tau0 = gains[5] * (q0 - q) - gains[6] * v
@@ -60,7 +83,7 @@ def compliant_torque_numpy(J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effor
             raise ValueError("J M^-1 J^T is not positive definite")
         y, _ = lapack.dpotrs(L_chol, J @ lapack.dpotrs(M_chol, tau0)[0])
         tau = tau + tau0 - J.T @ y
-    return np.minimum(np.maximum(tau, -effort), effort)
+    return _govern_numpy(np.minimum(np.maximum(tau, -effort), effort), v, gains, effort, speed_limit)
 
 
 _wrench_numpy = _wrench
@@ -100,7 +123,7 @@ def _cholesky_solve_loops(L, b):
     return x
 
 
-def _compliant_torque_loops(J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effort):
+def _compliant_torque_loops(J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effort, speed_limit):
     tau = tau_ff + J.T @ _wrench(J, R, R_d, v, u, a_ff, gains)
     if gains[8] > 0:
         tau0 = gains[5] * (q0 - q) - gains[6] * v
@@ -116,7 +139,7 @@ def _compliant_torque_loops(J, M, tau_ff, R, R_d, q, q0, v, u, a_ff, gains, effo
             raise ValueError("J M^-1 J^T is not positive definite")
         y = _cholesky_solve_loops(L_chol, J @ _cholesky_solve_loops(M_chol, tau0))
         tau = tau + tau0 - J.T @ y
-    return np.minimum(np.maximum(tau, -effort), effort)
+    return _govern(np.minimum(np.maximum(tau, -effort), effort), v, gains, effort, speed_limit)
 
 
 if HAVE_NUMBA:
@@ -125,6 +148,7 @@ if HAVE_NUMBA:
     _wrench = njit(cache=True)(_wrench)
     _cholesky_loops = njit(cache=True)(_cholesky_loops)
     _cholesky_solve_loops = njit(cache=True)(_cholesky_solve_loops)
+    _govern = njit(cache=True)(_govern)
     compliant_torque = njit(cache=True)(_compliant_torque_loops)
 else:   # pragma: no cover - exercised only without numba
     compliant_torque = compliant_torque_numpy

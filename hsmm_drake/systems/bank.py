@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .. import _validate
@@ -15,7 +13,7 @@ class LinearSystemBank(LeafSystem):
 
     With a ``capture_radius`` the weights hand over to the last system near ``goal``
     (:meth:`~hsmm_drake.learning.stable_ds.LinearSystems.blend_weights`); the field is evaluated
-    by :meth:`~hsmm_drake.learning.stable_ds.LinearSystems.velocity_one`, as a numpy rollout does.
+    by :meth:`~hsmm_drake.learning.stable_ds.LinearSystems.velocity_into`, as a numpy rollout does.
 
     Input ports ``position`` (D) and ``weights`` (K); output port ``velocity_command`` (D), with
     direct feedthrough from both inputs.
@@ -34,8 +32,9 @@ class LinearSystemBank(LeafSystem):
         capture_radius = _validate.real("capture_radius", capture_radius, low=0.0)
         if capture_radius:
             goal = _validate.array("goal", goal, shape=(d,))
-        self._field = LinearSystems(A=A, b=b, A_init=A, b_init=b, eps=0.0, solver="", goal=goal,
-                                    capture_radius=float(capture_radius)).velocity_one
+        systems = LinearSystems(A=A, b=b, A_init=A, b_init=b, eps=0.0, solver="", goal=goal,
+                                capture_radius=float(capture_radius))
+        self._field = systems.velocity_into_function()
         self._position = self.DeclareVectorInputPort("position", d)
         self._weights = self.DeclareVectorInputPort("weights", k)
         self.DeclareVectorOutputPort(
@@ -50,7 +49,6 @@ class LinearSystemBank(LeafSystem):
 
     def _calc_velocity(self, context, output: BasicVector):
         x, h = self._position.Eval(context), self._weights.Eval(context)
-        if not (math.isfinite(x.sum()) and math.isfinite(h.sum())) or h.min() < -1e-9:
+        if not self._field(x, h, output.get_mutable_value()):   # written in place
             raise ValueError(f"LinearSystemBank: input 'position' must be finite and input 'weights' finite and "
                              f"non-negative (to rounding, 1e-9), got position {x} and weights {h}")
-        output.SetFromVector(self._field(x, h))

@@ -179,7 +179,7 @@ class CartesianCompliantController(LeafSystem):
         self._effort = controller_plant.GetEffortUpperLimits()
         if not np.all(np.isfinite(self._effort)):
             raise ValueError("controller_plant must give every actuator a finite effort limit")
-        self._speed_limit = controller_plant.GetVelocityUpperLimits()
+        self._speed_limit = np.ascontiguousarray(controller_plant.GetVelocityUpperLimits(), dtype=float)
         if self._governor is not None and not np.all(np.isfinite(self._speed_limit) & (self._speed_limit > 0)):
             raise ValueError("the speed governor needs a finite positive velocity limit on every joint of "
                              "controller_plant (or speed_governor=[])")
@@ -235,13 +235,14 @@ class CartesianCompliantController(LeafSystem):
         self._R_d = None
         if c.desired_orientation_rpy:
             self._R_d = RollPitchYaw(c.desired_orientation_rpy).ToRotationMatrix().matrix()
-        self._governor = tuple(float(v) for v in c.speed_governor) if c.speed_governor else None
+        governor = [float(v) for v in c.speed_governor] if c.speed_governor else [0.0, 0.0]
+        self._governor = tuple(governor) if c.speed_governor else None
         self._use_null_space = c.posture_stiffness > 0 or c.posture_damping > 0
         use_orientation = c.orientation_stiffness > 0 or c.orientation_damping > 0
         self._gains = np.array([c.virtual_mass, c.velocity_gain, c.max_force,
                                 c.orientation_stiffness, c.orientation_damping,
                                 c.posture_stiffness, c.posture_damping,
-                                float(use_orientation), float(self._use_null_space)])
+                                float(use_orientation), float(self._use_null_space)] + governor)
         self._no_mass_matrix = np.eye(n)
 
     # --------------------------------------------------------------- ports
@@ -361,12 +362,7 @@ class CartesianCompliantController(LeafSystem):
             raise ValueError(f"CartesianCompliantController: input 'velocity_command' is not finite: {u}")
         try:
             tau = compliant_torque(kin.J, kin.M, kin.tau_feedforward, kin.R, R_d, kin.q, q0,
-                                   kin.v, u, a_ff, self._gains, self._effort)
+                                   kin.v, u, a_ff, self._gains, self._effort, self._speed_limit)
         except ValueError as err:       # a mass matrix that is not positive definite
             raise RuntimeError(f"CartesianCompliantController: {err}") from None
-        if self._governor is not None:
-            low, high = self._governor
-            s = np.clip((np.abs(kin.v) / self._speed_limit - low) / (high - low), 0.0, 1.0)
-            if s.any():
-                tau = (1.0 - s) * tau - s * np.sign(kin.v) * self._effort
         return tau

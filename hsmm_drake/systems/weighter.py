@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
@@ -62,7 +64,7 @@ class HsmmWeighter(LeafSystem):
 
     def _advance(self, context, history):
         x = self._position.Eval(context)
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):   # the sum: the fast path
             raise ValueError(f"HsmmWeighter: input 'position' is not finite at t = {context.get_time():g} s: {x}")
         return self.weighting.advance(history, x)
 
