@@ -64,7 +64,7 @@ class CompliantControllerConfig:
     max_force: float = 21.0
     """Bound (N) on the norm of F, so that a hand pushing with more than this stops the arm. With
     the orientation, posture and damping terms on top, holding the arm still takes at most 30 N
-    once the hand has caught it (tests/benchmarks/bench_soak.py: 28-29 N under every weighting;
+    once the hand has caught it (tests/benchmarks/bench_soak.py: 27-29 N under every weighting;
     25 N here gave 32 N)."""
     orientation_stiffness: float = 6.0
     """k_R (N m / rad) of the soft orientation hold."""

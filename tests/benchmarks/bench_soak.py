@@ -8,7 +8,8 @@ directions, 0.1-0.4 s) and holds it (0.5-1.5 s), one perturbation every 1-3 s, f
 (the skill ends its melody and then holds its goal; the pushes keep coming). Measured per run:
 
 - nothing goes NaN (state, torques);
-- joint speeds against the URDF velocity limits (target: at most 1.05 x);
+- joint speeds against the URDF velocity limits (target: at most 1.05 x), and how long some
+  joint is beyond its limit (``over s``: in all; ``run ms``: the longest stretch);
 - torques within the effort limits;
 - the largest hand force during holds, after the grab's first 0.1 s (the controller is
   specified to yield to 30 N) and including it;
@@ -104,12 +105,16 @@ def soak(skill: Skill, weighting: str, seconds: float, seed: int, buttons: bool 
             in_hold |= (t >= p.start) & (t < p.end)
             after_grab |= (t >= p.start + 0.1) & (t < p.end)
     last_end = max((p.end for p in perturbations), default=0.0)
+    over = np.any(np.abs(v) > v_limits, axis=1)             # some joint beyond its velocity limit
+    runs = np.diff(np.flatnonzero(np.diff(np.concatenate(([0], over.astype(int), [0])))))[::2]
     return {
         "weighting": weighting, "seconds": seconds, "perturbations": len(perturbations),
         "pushes": sum(p.kind == "push" for p in perturbations), "holds": sum(p.kind == "hold" for p in perturbations),
         "finite": bool(np.all(np.isfinite(x)) and np.all(np.isfinite(tau))),
         "speed_ratio_per_joint": (np.abs(v).max(axis=0) / v_limits).round(3).tolist(),
         "max_speed_ratio": float((np.abs(v) / v_limits).max()),
+        "over_limit_s": float(over.sum() * h),
+        "longest_over_limit_s": float(runs.max() * h) if runs.size else 0.0,
         "max_torque_ratio": float((np.abs(tau) / effort).max()),
         "hold_force_max": float(force[in_hold].max()) if in_hold.any() else 0.0,
         "hold_force_after_grab_max": float(force[after_grab].max()) if after_grab.any() else 0.0,
@@ -138,10 +143,11 @@ def main(argv=None):
     print(f"soak: {args.seconds:g} s of random pushes (10-60 N) and holds per weighting, melody skill, "
           f"{'without' if args.no_buttons else 'with'} the buttons")
     print(f"{'weighting':9s} {'pert':>5s} {'finite':>6s} {'v/vmax':>7s} {'tau/max':>7s} {'hold F':>7s} "
-          f"{'F>0.1s':>7s} {'goal d':>8s} {'RTF':>5s}  per-joint v/vmax")
+          f"{'F>0.1s':>7s} {'over s':>7s} {'run ms':>6s} {'goal d':>8s} {'RTF':>5s}  per-joint v/vmax")
     for r in results:
         print(f"{r['weighting']:9s} {r['perturbations']:5d} {str(r['finite']):>6s} {r['max_speed_ratio']:7.2f} "
               f"{r['max_torque_ratio']:7.2f} {r['hold_force_max']:7.1f} {r['hold_force_after_grab_max']:7.1f} "
+              f"{r['over_limit_s']:7.3f} {r['longest_over_limit_s'] * 1e3:6.0f} "
               f"{r['goal_distance_end'] * 1e3:6.1f}mm {r['real_time_factor']:5.1f}  {r['speed_ratio_per_joint']}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
