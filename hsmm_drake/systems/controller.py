@@ -63,9 +63,9 @@ class CompliantControllerConfig:
     """Bound (m/s^2) on the norm of the differentiated feed-forward acceleration."""
     max_force: float = 21.0
     """Bound (N) on the norm of F, so that a hand pushing with more than this stops the arm. With
-    the orientation, posture and damping terms on top, holding the arm still takes at most 30 N
-    once the hand has caught it (tests/benchmarks/bench_soak.py: 27-29 N under every weighting;
-    25 N here gave 32 N)."""
+    the orientation, posture and damping terms on top, holding the arm still takes about 30 N at
+    most once the hand has caught it (tests/benchmarks/bench_soak.py --seeds 0-9: up to 29.1 N,
+    30.2 N in one seed under HSMM; 25 N here gave 32 N)."""
     orientation_stiffness: float = 6.0
     """k_R (N m / rad) of the soft orientation hold."""
     orientation_damping: float = 0.15
