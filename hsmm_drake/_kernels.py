@@ -27,12 +27,12 @@ MAX_EXP = 700.0
 
 
 # ---- numpy versions ------------------------------------------------------------------------
-def blend_velocity_numpy(rows, b, goal, radius, x, h, out):
+def blend_velocity_numpy(rows, b, goal, metric, radius, x, h, out):
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(h)) and h.min() >= -NEGATIVE_WEIGHT):
         out[:] = np.nan
         return False
     if radius > 0.0:
-        d = math.sqrt(float(np.dot(x - goal, x - goal)))
+        d = math.sqrt(max(0.0, float((x - goal) @ metric @ (x - goal))))
         if d < radius:
             s = min(1.0, 2.0 * (radius - d) / radius)
             h = (1.0 - s) * h
@@ -91,9 +91,10 @@ def hsmm_step_numpy(pred, log_b, transmat, pmf, ends_at):
 
 
 # ---- compiled loop versions -----------------------------------------------------------------
-def _blend_velocity_loops(rows, b, goal, radius, x, h, out):
+def _blend_velocity_loops(rows, b, goal, metric, radius, x, h, out):
     """out = sum_k h'_k (A_k x + b_k), rows the (K D, D) stack of the A_k and h' the weights h
-    handed over to the last system within radius of goal (LinearSystems.blend_weights). Returns
+    handed over to the last system within radius of goal, distances measured in ``metric``
+    (LinearSystems.blend_weights). Returns
     whether x and h are finite and h >= -NEGATIVE_WEIGHT."""
     K, D = b.shape
     ok = True
@@ -105,8 +106,9 @@ def _blend_velocity_loops(rows, b, goal, radius, x, h, out):
     if radius > 0.0:
         d2 = 0.0
         for e in range(D):
-            d2 += (x[e] - goal[e]) ** 2
-        d = math.sqrt(d2)
+            for c in range(D):
+                d2 += (x[e] - goal[e]) * metric[e, c] * (x[c] - goal[c])
+        d = math.sqrt(max(d2, 0.0))
         if d < radius:
             s = min(1.0, 2.0 * (radius - d) / radius)
     for e in range(D):

@@ -35,6 +35,9 @@ systems_goal        float (D,) opt.      ``LinearSystems.goal`` (the last attrac
 systems_lyapunov    float (D, D) opt.    ``LinearSystems.lyapunov`` (needs the goal)
 systems_capture     float opt.           ``LinearSystems.capture_radius`` (needs the goal)
 systems_step        float opt.           ``LinearSystems.step`` (Euler step certified)
+systems_metric      float (D, D) opt.    ``LinearSystems.metric`` (second order: the P of the margin)
+systems_order       int opt.             ``LinearSystems.order`` (1 when absent; 2: D even, the
+                                         first D/2 rows of every A_i are [0, I] and of b_i zero)
 ==================  ===================  =============================================
 
 The guarantees are checked on loading, from eigenvalues, not taken from the file: every system
@@ -85,7 +88,8 @@ _HSMM_ARRAYS = ("startprob", "transmat", "means", "covars", "duration_means", "d
 _REQUIRED = ("format", "version", *_HSMM_ARRAYS, "dmax", "hyperparameters", "metadata")
 _SYSTEM_ARRAYS = ("systems_A", "systems_b", "systems_A_init", "systems_b_init")
 _SYSTEM_KEYS = (*_SYSTEM_ARRAYS, "systems_eps", "systems_solver")
-_SYSTEM_OPTIONAL = ("systems_goal", "systems_lyapunov", "systems_capture", "systems_step")
+_SYSTEM_OPTIONAL = ("systems_goal", "systems_lyapunov", "systems_capture", "systems_step", "systems_metric",
+                    "systems_order")
 _OPTIONAL = ("mean_length", *_SYSTEM_OPTIONAL)
 _KNOWN = frozenset(_REQUIRED + _SYSTEM_KEYS + _OPTIONAL)
 _KNOWN_FILES = _KNOWN
@@ -202,6 +206,10 @@ def _entries(hsmm, systems, metadata) -> dict[str, np.ndarray]:
             out["systems_capture"] = _float_array("systems.capture_radius", systems.capture_radius, ndim=0)
         if systems.step is not None:
             out["systems_step"] = _float_array("systems.step", systems.step, ndim=0)
+        if systems.metric is not None:
+            out["systems_metric"] = _float_array("systems.metric", systems.metric, ndim=2)
+        if systems.order != 1:
+            out["systems_order"] = _int_scalar("systems.order", systems.order)
     for name, value in out.items():   # plain data only: nothing np.savez would pickle
         assert value.dtype.kind in "fiuU", (name, value.dtype)
     return out
@@ -426,7 +434,8 @@ def _check_shapes(arrays) -> None:
     expected = {"startprob": (k,), "transmat": (k, k), "covars": (k, d, d), "duration_means": (k,),
                 "duration_vars": (k,), "systems_A": (k, d, d), "systems_b": (k, d),
                 "systems_A_init": (k, d, d), "systems_b_init": (k, d), "systems_goal": (d,),
-                "systems_lyapunov": (d, d), "systems_capture": (), "systems_step": ()}
+                "systems_lyapunov": (d, d), "systems_capture": (), "systems_step": (),
+                "systems_metric": (d, d), "systems_order": ()}
     bad = [f"{name} has shape {arrays[name].shape}, expected {shape}"
            for name, shape in expected.items() if name in arrays and arrays[name].shape != shape]
     if bad:
@@ -507,18 +516,24 @@ def _load_systems(entries, arrays) -> LinearSystems:
     step = float(arrays["systems_step"]) if "systems_step" in arrays else None
     if (P is not None or capture) and goal is None:
         raise _Invalid("systems_lyapunov and systems_capture need systems_goal")
-    if P is not None:
-        if not np.allclose(P, P.T, rtol=1e-12, atol=0.0) or np.linalg.eigvalsh(0.5 * (P + P.T))[0] <= 0:
-            raise _Invalid("systems_lyapunov must be symmetric positive definite")
+    M = arrays.get("systems_metric")
+    for name, value in (("systems_lyapunov", P), ("systems_metric", M)):
+        if value is not None and (not np.allclose(value, value.T, rtol=1e-12, atol=0.0)
+                                  or np.linalg.eigvalsh(0.5 * (value + value.T))[0] <= 0):
+            raise _Invalid(f"{name} must be symmetric positive definite")
+    order = _load_order(entries, A, b)
+    if order == 2 and P is None and M is None:
+        raise _Invalid("second-order systems need systems_metric or systems_lyapunov (their P)")
+    metric_used = P if P is not None else M
     if capture < 0:
         raise _Invalid(f"systems_capture must be >= 0, got {capture!r}")
     if step is not None and not (step > 0 and step * eps < 1):
         raise _Invalid(f"systems_step must be > 0 with step * eps < 1, got {step!r}")
-    lam = contraction_rates(A, P)
+    lam = contraction_rates(A, metric_used)
     bad = np.flatnonzero(lam > -eps * (1 - _EIG_TOL_REL))
     if bad.size:
         items = ", ".join(f"system {i}: {lam[i]:.6g}" for i in bad)
-        metric = "the certificate's metric" if P is not None else "max eig((A_i + A_i^T)/2)"
+        metric = "the metric P" if metric_used is not None else "max eig((A_i + A_i^T)/2)"
         raise _Invalid(f"systems_A violate the stability margin (contraction rate in {metric}) <= -eps = "
                        f"{-eps:.6g} ({items})")
     if goal is not None:
@@ -529,10 +544,28 @@ def _load_systems(entries, arrays) -> LinearSystems:
             raise _Invalid(f"systems_goal is not the attractor of the {'systems' if P is not None else 'last system'}"
                            f" (A goal + b = {residual:.3g})")
     if step is not None:
-        norms = euler_norms(A, step, P)
+        norms = euler_norms(A, step, metric_used)
         if np.any(norms > 1.0 - 0.5 * step * eps):
             raise _Invalid(f"systems_step: the Euler maps do not contract (norms {norms.round(9).tolist()})")
     return LinearSystems(A=A.copy(), b=b.copy(), A_init=arrays["systems_A_init"].copy(),
                          b_init=arrays["systems_b_init"].copy(), eps=eps, solver=solver,
                          goal=None if goal is None else goal.copy(), lyapunov=None if P is None else P.copy(),
-                         capture_radius=capture, step=step)
+                         capture_radius=capture, step=step, metric=None if M is None else M.copy(), order=order)
+
+
+def _load_order(entries, A, b) -> int:
+    """systems_order (1 when absent); a second-order file must have the structure it claims."""
+    if "systems_order" not in entries:
+        return 1
+    order = int(_scalar(entries, "systems_order", "iu", "an integer"))
+    if order not in (1, 2):
+        raise _Invalid(f"systems_order must be 1 or 2, got {order}")
+    if order == 2:
+        d2 = A.shape[1]
+        if d2 % 2:
+            raise _Invalid(f"second-order systems need an even state dimension, got {d2}")
+        d = d2 // 2
+        top = np.hstack([np.zeros((d, d)), np.eye(d)])
+        if not (np.all(A[:, :d, :] == top) and np.all(b[:, :d] == 0)):
+            raise _Invalid("second-order systems_A/systems_b must have [0, I] and 0 as their first D/2 rows")
+    return order

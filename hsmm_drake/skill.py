@@ -39,6 +39,7 @@ Stability formulations (``stability=``):
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -49,10 +50,12 @@ import numpy as np
 from .learning import GaussianHSMM, select_n_states
 from .learning.model_selection import CRITERIA
 from .learning.lyapunov import estimate_lyapunov_matrix
+from .learning.second_order import fit_second_order_systems, state_of
 from .learning.stable_ds import LinearSystems, fit_stable_linear_systems
 from .weighting import DEFAULT_HSMM_FORM, HSMM_FORMS, Weighting, make_weighting
 
 STABILITIES = ("auto", "certified", "via_points")
+ORDERS = (1, 2)
 ATTRACTORS = ("free", "segment_ends")
 AUTO_MECHANISMS = ("gmm", "hsmm", "thsmm")
 
@@ -72,6 +75,8 @@ class Skill:
         stability: "certified" or "via_points" (what :meth:`fit` chose).
         demos: the demonstrations (empty after :meth:`load`).
         fit_report: what :meth:`fit` measured to choose (violation fraction, training errors).
+        order: 1 (the state is the position) or 2 (position and velocity: the HSMM's Gaussians,
+            the weightings and the systems live on z = (x, v), the systems drive the acceleration).
     """
 
     hsmm: GaussianHSMM
@@ -83,12 +88,13 @@ class Skill:
     stability: str = "via_points"
     demos: list = field(default_factory=list)
     fit_report: dict = field(default_factory=dict)
+    order: int = 1
 
     # -- learning -------------------------------------------------------------------------------
     @classmethod
     def fit(cls, demos, dt: float, n_states: int | str = 6, *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
-            form: str = DEFAULT_HSMM_FORM,
+            form: str = DEFAULT_HSMM_FORM, order: int = 1, velocity_spread: float = 3.0,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
             candidates=range(2, 13)) -> "Skill":
         """Learn a skill from demonstrations of any lengths.
@@ -113,6 +119,14 @@ class Skill:
             form: the HSMM form for named weightings ("occupancy" or "paper").
             auto_tolerance: "auto" keeps the certificate while its training error is at most
                 this many times the via-point systems'.
+            order: 1, the state is the position (the paper's experiments), or 2, the state is
+                (position, velocity): the HSMM is learned on both, every weighting observes both
+                and the systems drive the acceleration
+                (:mod:`hsmm_drake.learning.second_order`). A point can then pass the same place
+                twice in opposite directions and follow the demonstrated speed.
+            velocity_spread: second order only: the weightings observe the velocity with this
+                many times the demonstrations' spread (:func:`spread_velocities`), since a
+                reproduction's speed departs from the demonstrated one more than its position.
             hsmm_options: extra keyword arguments of :class:`GaussianHSMM`.
             candidates: the numbers of states tried with ``n_states="bic"`` or ``"aic"``.
 
@@ -127,6 +141,8 @@ class Skill:
             raise ValueError(f"unknown attractors {attractors!r}; valid: {', '.join(ATTRACTORS)}")
         if form not in HSMM_FORMS:
             raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
+        if isinstance(order, bool) or order not in ORDERS:
+            raise ValueError(f"order must be 1 (position) or 2 (position and velocity), got {order!r}")
         duration = float(np.mean([len(x) for x in demos])) * dt
         eps = 0.4 / duration if eps is None else eps
         report = {}
@@ -135,28 +151,41 @@ class Skill:
                 raise ValueError(f"n_states must be an integer or one of {', '.join(CRITERIA)}, got {n_states!r}")
             n_states, table = select_n_states(demos, candidates, criterion=n_states, **(hsmm_options or {}))
             report["n_states_table"] = [{k: row[k] for k in ("n_states", "bic", "aic") if k in row} for row in table]
-        hsmm = GaussianHSMM(n_states, **(hsmm_options or {})).fit(demos)
-        velocities = [np.gradient(x, dt, axis=0) if len(x) > 1 else np.zeros_like(x) for x in demos]
-        weights = [hsmm.predict_proba(x) for x in demos]
+        states = demos if order == 1 else [state_of(x, dt) for x in demos]
+        hsmm = GaussianHSMM(n_states, **(hsmm_options or {})).fit(states)
+        velocities = [np.gradient(x, dt, axis=0) if len(x) > 1 else np.zeros_like(x) for x in states]
+        weights = [hsmm.predict_proba(x) for x in states]
+        observer = hsmm if order == 1 else spread_velocities(hsmm, velocity_spread)
         goal = np.mean([x[-1] for x in demos], axis=0)
         start = np.mean([x[0] for x in demos], axis=0)
         n_steps = int(round(np.mean([len(x) for x in demos])))
         span = float(np.linalg.norm(np.ptp(np.vstack(demos), axis=0)))
-        report.update(eps=eps, formulation=formulation, requested=stability, attractors=attractors, n_states=n_states)
+        report.update(eps=eps, formulation=formulation, requested=stability, attractors=attractors, n_states=n_states,
+                      order=order)
 
         def make(kind):
-            if kind == "certified":
+            inner = ([None] * (n_states - 1) if attractors == "free"
+                     else [e[:len(goal)] for e in segment_ends(hsmm, states)[:-1]])
+            if order == 2:
+                D = len(goal)
+                accelerations = [v[:, D:] for v in velocities]
+                certified = kind == "certified"
+                systems = fit_second_order_systems(
+                    states, accelerations, weights, duration=duration, eps=eps, step=dt, formulation=formulation,
+                    target=goal if certified else inner + [goal], certified=certified)
+                if not certified:
+                    radius = capture * span * math.sqrt(systems.metric[0, 0])
+                    systems = dataclasses.replace(systems, capture_radius=radius)
+            elif kind == "certified":
                 estimate = estimate_lyapunov_matrix(demos, velocities, goal)
                 report.update(violation_fraction=estimate.violation_fraction, lyapunov_exists=estimate.exists)
                 systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=goal,
                                                     lyapunov=estimate.P, step=dt, formulation=formulation)
             else:
-                inner = list(segment_ends(hsmm, demos)[:-1]) if attractors == "segment_ends" else [None] * (n_states - 1)
-                targets = inner + [goal]
-                systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=targets,
+                systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=inner + [goal],
                                                     capture_radius=capture * span, step=dt,
                                                     formulation=formulation)
-            return cls(hsmm, systems, dt, start, n_steps, form, kind, demos)
+            return cls(observer, systems, dt, start, n_steps, form, kind, demos, order=order)
 
         if stability != "auto":
             skill = make(stability)
@@ -173,13 +202,19 @@ class Skill:
 
     # -- reproduction ---------------------------------------------------------------------------
     @property
-    def goal(self) -> np.ndarray:
-        """(D,) where every reproduction is meant to end (the last system's attractor)."""
-        return self.systems.goal
+    def goal(self) -> np.ndarray | None:
+        """(D,) where every reproduction is meant to end (the last system's attractor's position)."""
+        goal = self.systems.goal
+        return None if goal is None else goal[:self.n_positions]
 
     @property
     def n_states(self) -> int:
         return self.hsmm.n_states
+
+    @property
+    def n_positions(self) -> int:
+        """Number of position coordinates D (the state has D x order coordinates)."""
+        return self.systems.n_dims // self.order
 
     def weighting(self, weighting, **options) -> Weighting:
         """A fresh weighting: a name of :data:`hsmm_drake.weighting.MECHANISMS` (with options) or
@@ -216,19 +251,23 @@ class Skill:
             hold: sequence of (first, last) step intervals during which the point is held.
         """
         w = self.weighting(weighting)
-        x = self.start.copy() if x0 is None else _check_point(x0, self.systems.n_dims, "x0")
+        D = self.n_positions
+        x = self.start.copy() if x0 is None else _check_point(x0, D, "x0")
         n_steps = self.n_steps if n_steps is None else _check_count(n_steps, "n_steps")
         held = np.zeros(n_steps + 1, dtype=bool)
         for first, last in _check_holds(hold):
             held[first:min(last, n_steps) + 1] = True
-        D, K = self.systems.n_dims, self.n_states
-        X, H = np.empty((n_steps, D)), np.empty((n_steps, K))
+        if self.order == 2:
+            x = np.concatenate([x, np.zeros(D)])
+        X, H = np.empty((n_steps, D)), np.empty((n_steps, self.n_states))
         velocity, dt = self.systems.velocity_one, self.dt
         for n in range(n_steps):
             h = w.step(x)
-            X[n], H[n] = x, h
+            X[n], H[n] = x[:D], h
             if not held[n + 1]:
                 x = x + dt * velocity(x, h)
+            elif self.order == 2:
+                x[D:] = 0.0                   # held still: no velocity
         return X, H
 
     def training_error(self, mechanisms=AUTO_MECHANISMS) -> float:
@@ -254,35 +293,43 @@ class Skill:
         S-images are the same, the common det S cancels in the normalisation), so every
         guarantee of this skill holds for the moved one, with the same margin.
         """
-        goal = _check_point(goal, self.systems.n_dims, "goal")
+        goal = _check_point(goal, self.n_positions, "goal")
         if self.goal is None:
             raise ValueError("these systems have no goal (the last system is free): nothing to move")
-        x0 = self.start
-        old, new = self.goal - x0, goal - x0
+        x0, D = self.start, self.n_positions
+        here = self.goal[:D]
+        old, new = here - x0, goal - x0
         hsmm = copy.deepcopy(self.hsmm)
         sy = self.systems
+        full = np.concatenate([goal, np.zeros(self.systems.n_dims - D)])
         if np.linalg.norm(old) <= 1e-12 * max(1.0, np.linalg.norm(new)):
-            shift = goal - self.goal                       # start = goal: translate everything
+            shift = np.zeros(self.systems.n_dims)
+            shift[:D] = goal - here                       # start = goal: translate everything
             hsmm.means_ = self.hsmm.means_ + shift
-            systems = sy.transformed(np.eye(len(x0)), 1.0, shift=shift)
+            systems = sy.transformed(np.eye(len(shift)), 1.0, shift=shift)
         else:
             sigma = np.linalg.norm(new) / np.linalg.norm(old)
-            R = rotation_between(old, new)
+            R = np.kron(np.eye(self.order), rotation_between(old, new))   # positions and velocities alike
             S = sigma * R
-            hsmm.means_ = x0 + (self.hsmm.means_ - x0) @ S.T
+            centre = np.concatenate([x0, np.zeros(self.systems.n_dims - D)])
+            hsmm.means_ = centre + (self.hsmm.means_ - centre) @ S.T
             hsmm.covars_ = np.einsum("ij,kjl,ml->kim", S, self.hsmm.covars_, S)
-            systems = sy.transformed(R, sigma, centre=x0)
+            systems = sy.transformed(R, sigma, centre=centre)
         b = systems.b.copy()
         pinned = slice(None) if systems.certified else slice(-1, None)
-        b[pinned] = -np.einsum("kij,j->ki", systems.A[pinned], goal)      # attractors exactly on the goal
-        return Skill(hsmm, systems.with_offsets(b, goal), self.dt, self.start.copy(), self.n_steps,
-                     self.form, self.stability, [], dict(self.fit_report, moved_goal=goal.tolist()))
+        b[pinned] = -np.einsum("kij,j->ki", systems.A[pinned], full)      # attractors exactly on the goal
+        return Skill(hsmm, systems.with_offsets(b, full), self.dt, self.start.copy(), self.n_steps,
+                     self.form, self.stability, [], dict(self.fit_report, moved_goal=goal.tolist()), self.order)
 
     # -- Drake and files ------------------------------------------------------------------------
     def policy(self, weighting, sampled: bool = False, period: float | None = None):
         """The skill as a Drake Diagram: input ``position`` (D), outputs ``velocity_command`` (D)
-        and ``weights`` (K) (an :class:`HsmmWeighter` feeding a :class:`LinearSystemBank`)."""
+        and ``weights`` (K) (an :class:`HsmmWeighter` feeding a :class:`LinearSystemBank`).
+
+        A second-order skill reads ``position`` and ``velocity`` (D each; a robot's measured tip
+        velocity) and outputs ``acceleration_command`` (D) and ``weights``."""
         from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
         from .systems.bank import LinearSystemBank
         from .systems.weighter import HsmmWeighter
@@ -292,9 +339,20 @@ class Skill:
                                                                    period or self.dt, sampled=sampled))
         bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(self.systems))
         builder.Connect(weighter.GetOutputPort("weights"), bank.GetInputPort("weights"))
-        builder.ExportInput(weighter.GetInputPort("position"), "position")
-        builder.ConnectInput("position", bank.GetInputPort("position"))
-        builder.ExportOutput(bank.GetOutputPort("velocity_command"), "velocity_command")
+        if self.order == 1:
+            builder.ExportInput(weighter.GetInputPort("position"), "position")
+            builder.ConnectInput("position", bank.GetInputPort("position"))
+            builder.ExportOutput(bank.GetOutputPort("velocity_command"), "velocity_command")
+        else:
+            D = self.n_positions
+            state = builder.AddNamedSystem("state", Multiplexer([D, D]))
+            builder.ExportInput(state.get_input_port(0), "position")
+            builder.ExportInput(state.get_input_port(1), "velocity")
+            builder.Connect(state.get_output_port(0), weighter.GetInputPort("position"))
+            builder.Connect(state.get_output_port(0), bank.GetInputPort("position"))
+            split = builder.AddNamedSystem("split", Demultiplexer([D, D]))
+            builder.Connect(bank.GetOutputPort("velocity_command"), split.get_input_port(0))
+            builder.ExportOutput(split.get_output_port(1), "acceleration_command")
         builder.ExportOutput(weighter.GetOutputPort("weights"), "weights")
         diagram = builder.Build()
         diagram.set_name("skill_policy")
@@ -306,7 +364,7 @@ class Skill:
 
         meta = dict(metadata or {})
         meta["skill"] = {"dt": self.dt, "start": self.start.tolist(), "n_steps": self.n_steps, "form": self.form,
-                         "stability": self.stability}
+                         "stability": self.stability, "order": self.order}
         return save_model(path, self.hsmm, self.systems, meta)
 
     @classmethod
@@ -320,14 +378,34 @@ class Skill:
             raise ModelFileError(f"{path}: holds no linear systems or no skill record (not written by Skill.save)")
         try:
             dt = _check_period(info["dt"])
-            start = _check_point(info["start"], systems.n_dims, "skill start")
+            order = info.get("order", 1)
+            if order != systems.order:
+                raise ValueError(f"order {order!r} differs from the systems' order {systems.order}")
+            start = _check_point(info["start"], systems.n_dims // systems.order, "skill start")
             n_steps = _check_count(info["n_steps"], "skill n_steps")
             form, stability = info["form"], info["stability"]
             if form not in HSMM_FORMS or stability not in STABILITIES[1:]:
                 raise ValueError(f"unknown form {form!r} or stability {stability!r}")
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f"{path}: malformed skill record ({err})") from None
-        return cls(hsmm, systems, dt, start, n_steps, form, stability)
+        return cls(hsmm, systems, dt, start, n_steps, form, stability, order=order)
+
+
+def spread_velocities(hsmm: GaussianHSMM, factor: float) -> GaussianHSMM:
+    """A copy of a second-order HSMM whose Gaussians spread their velocity coordinates ``factor``
+    times wider (``Sigma <- S Sigma S``, S = diag(1, factor)): correlations are kept, the
+    position and the direction of motion still tell the states apart, and a reproduction that
+    moves slower or faster than the demonstrations is not taken for another state. Measured on
+    the test shapes of :mod:`hsmm_drake.shapes`: without it GMM weights hold the first state while
+    the point slows to rest (``tests/benchmarks/bench_lasa.py``)."""
+    if isinstance(factor, bool) or not isinstance(factor, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(factor) or not 1.0 <= factor <= 100.0:
+        raise ValueError(f"velocity_spread must be a number in [1, 100], got {factor!r}")
+    D = hsmm.means_.shape[1] // 2
+    S = np.concatenate([np.ones(D), np.full(D, float(factor))])
+    out = copy.deepcopy(hsmm)
+    out.covars_ = hsmm.covars_ * S[None, :, None] * S[None, None, :]
+    return out
 
 
 def segment_ends(hsmm: GaussianHSMM, demos) -> np.ndarray:

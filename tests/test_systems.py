@@ -33,7 +33,8 @@ def test_bank_output_is_the_blended_field():
 
 def test_compiled_blend_equals_numpy_and_the_literal_capture_formula():
     """blend_velocity (numba) = blend_velocity_numpy = sum_i h'_i (A_i x + b_i), h' the weights
-    handed over to the last system within the capture radius, on random cases inside and beyond it."""
+    handed over to the last system within the capture radius (measured in a metric M: the identity or
+    a random SPD matrix), on random cases inside and beyond it."""
     from hsmm_drake._kernels import blend_velocity, blend_velocity_numpy
     rng = np.random.default_rng(3)
     for _ in range(200):
@@ -41,17 +42,19 @@ def test_compiled_blend_equals_numpy_and_the_literal_capture_formula():
         A, b = rng.normal(size=(K, D, D)), rng.normal(size=(K, D))
         goal, radius = rng.normal(size=D), float(rng.choice([0.0, rng.uniform(0.1, 2.0)]))
         x, h = goal + rng.normal(size=D), rng.dirichlet(np.ones(K))
-        d = np.linalg.norm(x - goal)
+        G = rng.normal(size=(D, D))
+        M = np.eye(D) if rng.random() < 0.5 else G @ G.T + 0.1 * np.eye(D)
+        d = np.sqrt((x - goal) @ M @ (x - goal))
         s = min(1.0, max(0.0, 2 * (radius - d) / radius)) if radius else 0.0
         blended = (1 - s) * h + s * np.eye(K)[-1]
         expected = sum(blended[i] * (A[i] @ x + b[i]) for i in range(K))
         for kernel in (blend_velocity, blend_velocity_numpy):
             out = np.empty(D)
-            assert kernel(A.reshape(K * D, D), b, goal, radius, x, h.copy(), out)
+            assert kernel(A.reshape(K * D, D), b, goal, M, radius, x, h.copy(), out)
             np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
     for bad_x, bad_h in (([np.nan], [1.0]), ([0.0], [np.inf]), ([0.0], [-1e-6])):
         for kernel in (blend_velocity, blend_velocity_numpy):
-            assert not kernel(np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1), 0.0, np.array(bad_x),
+            assert not kernel(np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1), np.eye(1), 0.0, np.array(bad_x),
                               np.array(bad_h), np.empty(1))
 
 

@@ -57,6 +57,7 @@ Sample-count policy:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -137,6 +138,11 @@ class LinearSystems:
             system (see :meth:`blend_weights`); 0 disables it.
         step: the Euler step (s) at which the discrete map ``x + step * (A_i x + b_i)``
             contracts too, ``||I + step A_i||_P <= 1 - step * eps``, or None (not required).
+        metric: (D, D) the metric in which every system contracts and the capture radius is
+            measured, when it is not the identity and not the certificate (second-order
+            systems: :mod:`hsmm_drake.learning.second_order`); None: ``lyapunov`` or I.
+        order: 1 (the state is the position) or 2 (the state is (position, velocity), D even,
+            every ``A_i = [[0, I], [.]]`` and ``b_i = (0, .)``).
     """
 
     A: np.ndarray
@@ -149,12 +155,26 @@ class LinearSystems:
     lyapunov: np.ndarray | None = None
     capture_radius: float = 0.0
     step: float | None = None
+    metric: np.ndarray | None = None
+    order: int = 1
 
     def __post_init__(self):
         K, D = np.shape(self.b)
         object.__setattr__(self, "_rows", np.ascontiguousarray(np.reshape(self.A, (K * D, D)), dtype=float))
         goal = np.zeros(D) if self.goal is None else self.goal
         object.__setattr__(self, "_goal", np.ascontiguousarray(goal, dtype=float))
+        M = self.contraction_metric
+        object.__setattr__(self, "_metric", np.ascontiguousarray(np.eye(D) if M is None else M, dtype=float))
+
+    @property
+    def contraction_metric(self) -> np.ndarray | None:
+        """The P every system contracts in: ``lyapunov``, else ``metric``, else None (identity)."""
+        return self.lyapunov if self.lyapunov is not None else self.metric
+
+    @property
+    def n_positions(self) -> int:
+        """Number of position coordinates (D for first order, D / 2 for second order)."""
+        return self.n_dims // self.order
 
     @property
     def n_systems(self) -> int:
@@ -183,7 +203,8 @@ class LinearSystems:
         r = self.capture_radius
         if r <= 0.0:
             return h
-        d = math.sqrt(float(np.dot(x - self.goal, x - self.goal)))
+        e = x - self.goal
+        d = math.sqrt(max(0.0, float(e @ self._metric @ e)))
         if d >= r:
             return h
         s = min(1.0, 2.0 * (r - d) / r)
@@ -200,12 +221,12 @@ class LinearSystems:
         The Drake bank and :meth:`hsmm_drake.skill.Skill.rollout` both come here, so the numpy
         reproduction and the diagram agree bit for bit.
         """
-        return blend_velocity(self._rows, self.b, self._goal, self.capture_radius, x, h, out)
+        return blend_velocity(self._rows, self.b, self._goal, self._metric, self.capture_radius, x, h, out)
 
     def velocity_into_function(self):
         """:meth:`velocity_into` as a function ``f(x, h, out) -> bool`` bound to these systems
         without a Python frame of its own (the Drake bank's per-step call)."""
-        return functools.partial(blend_velocity, self._rows, self.b, self._goal, self.capture_radius)
+        return functools.partial(blend_velocity, self._rows, self.b, self._goal, self._metric, self.capture_radius)
 
     def velocity_one(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Blended velocity at one point (:meth:`velocity_into`, without the check)."""
@@ -249,14 +270,14 @@ class LinearSystems:
 
     def contraction_rates(self) -> np.ndarray:
         """(K,) contraction rate of each system in its certificate's metric (<= -eps)."""
-        return contraction_rates(self.A, self.lyapunov)
+        return contraction_rates(self.A, self.contraction_metric)
 
     def step_norms(self, step: float | None = None) -> np.ndarray:
         """(K,) norm of the Euler map ``I + step A_i`` in the metric (< 1: it contracts)."""
         step = self.step if step is None else step
         if step is None:
             raise ValueError("no Euler step given and none certified")
-        return euler_norms(self.A, step, self.lyapunov)
+        return euler_norms(self.A, step, self.contraction_metric)
 
     def lyapunov_derivative(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
         """dV/dt of the certificate along the blend at points x (N, D) with weights h (N, K)."""
@@ -277,9 +298,8 @@ class LinearSystems:
             shift = np.asarray(shift, dtype=float)
             b = self.b - np.einsum("kij,j->ki", self.A, shift)
             goal = None if self.goal is None else self.goal + shift
-            return LinearSystems(A=self.A, b=b, A_init=self.A_init, b_init=self.b_init - np.einsum(
-                "kij,j->ki", self.A_init, shift), eps=self.eps, solver=self.solver, goal=goal,
-                lyapunov=self.lyapunov, capture_radius=self.capture_radius, step=self.step)
+            return dataclasses.replace(self, b=b, b_init=self.b_init - np.einsum("kij,j->ki", self.A_init, shift),
+                                       goal=goal)
         c = np.asarray(centre, dtype=float)
 
         def carry(A, b):
@@ -290,17 +310,16 @@ class LinearSystems:
         A_init, b_init = carry(self.A_init, self.b_init)
         goal = None if self.goal is None else c + sigma * R @ (self.goal - c)
         P = None if self.lyapunov is None else R @ self.lyapunov @ R.T
-        return LinearSystems(A=A, b=b, A_init=A_init, b_init=b_init, eps=self.eps, solver=self.solver, goal=goal,
-                             lyapunov=P, capture_radius=sigma * self.capture_radius, step=self.step)
+        M = None if self.metric is None else R @ self.metric @ R.T
+        return dataclasses.replace(self, A=A, b=b, A_init=A_init, b_init=b_init, goal=goal, lyapunov=P, metric=M,
+                                   capture_radius=sigma * self.capture_radius)
 
     def with_offsets(self, b: np.ndarray, goal: np.ndarray | None) -> "LinearSystems":
         """The same matrices with new offsets and goal (the certificate's P and margin are kept)."""
         b = np.asarray(b, dtype=float)
         if b.shape != self.b.shape:
             raise ValueError(f"b must have shape {self.b.shape}, got {b.shape}")
-        return LinearSystems(A=self.A, b=b, A_init=self.A_init, b_init=self.b_init, eps=self.eps,
-                             solver=self.solver, goal=None if goal is None else np.array(goal, dtype=float),
-                             lyapunov=self.lyapunov, capture_radius=self.capture_radius, step=self.step)
+        return dataclasses.replace(self, b=b, goal=None if goal is None else np.array(goal, dtype=float))
 
 
 # --------------------------------------------------------------------------------------------

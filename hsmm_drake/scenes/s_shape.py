@@ -30,6 +30,7 @@ class SShapeConfig:
     stability: str = "via_points"      # Skill.fit's formulation; see the README (the S moves away from
                                        # its goal in every quadratic sense: a certificate costs 26 % RMSE)
     formulation: str = "blended"       # stable-systems fit
+    order: int = 1                     # the paper's first-order skill (2: position and velocity)
     eps: float | None = None           # contraction margin (1/s); None: Skill.fit's default
     skip_tolerance: float = 0.1        # of the demonstrations' bounding-box diagonal
     seed: int = 0
@@ -39,7 +40,7 @@ def learn(config: SShapeConfig) -> Skill:
     """Fit the shared HSMM and the shared stable linear systems from the demonstrations."""
     demos, dt = load_lasa(config.shape, config.n_samples)
     return Skill.fit(demos, dt, config.n_states, stability=config.stability, eps=config.eps,
-                     formulation=config.formulation, form=config.form)
+                     formulation=config.formulation, form=config.form, order=config.order)
 
 
 def mean_demo(skill: Skill) -> np.ndarray:
@@ -52,9 +53,13 @@ def build_diagram(skill: Skill, weighting, x0, n_steps_hold=()):
     the position and the weights."""
     builder = DiagramBuilder()
     policy = builder.AddNamedSystem("policy", skill.policy(weighting))
-    plant = builder.AddNamedSystem("point", KinematicPointPlant(x0, skill.dt, n_steps_hold))
+    plant = builder.AddNamedSystem("point", KinematicPointPlant(x0, skill.dt, n_steps_hold, order=skill.order))
     builder.Connect(plant.GetOutputPort("position"), policy.GetInputPort("position"))
-    builder.Connect(policy.GetOutputPort("velocity_command"), plant.GetInputPort("velocity_command"))
+    if skill.order == 1:
+        builder.Connect(policy.GetOutputPort("velocity_command"), plant.GetInputPort("velocity_command"))
+    else:
+        builder.Connect(plant.GetOutputPort("velocity"), policy.GetInputPort("velocity"))
+        builder.Connect(policy.GetOutputPort("acceleration_command"), plant.GetInputPort("acceleration_command"))
     x_log = LogVectorOutput(plant.GetOutputPort("position"), builder, skill.dt)
     h_log = LogVectorOutput(policy.GetOutputPort("weights"), builder, skill.dt)
     return builder.Build(), x_log, h_log
