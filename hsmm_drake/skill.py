@@ -31,7 +31,10 @@ Stability formulations (``stability=``):
 ``"auto"`` (default)
     Fit both and keep the certified systems unless their reproduction of the demonstrations
     (time-aligned RMSE of the GMM, HSMM and tHSMM rollouts from each demonstration's start) is
-    worse than the via-point systems' by more than ``auto_tolerance`` (25 %). Measured on the
+    worse than the via-point systems' by more than ``auto_tolerance`` (25 %), or they do not
+    follow the demonstrations: their rollouts travel less than 60 % of the demonstrated path
+    (``MIN_TRAVEL_RATIO``; a closed shape, which starts at its goal, gives a certified skill that
+    stays put) while the via-point systems' do. Measured on the
     30 LASA shapes (tests/benchmarks/bench_lasa.py), this keeps the certificate wherever it
     costs little accuracy and gives it up where the data move away from the goal.
 """
@@ -40,6 +43,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -51,13 +55,36 @@ from .learning import GaussianHSMM, select_n_states
 from .learning.model_selection import CRITERIA
 from .learning.lyapunov import estimate_lyapunov_matrix
 from .learning.second_order import fit_second_order_systems, state_of
-from .learning.stable_ds import LinearSystems, fit_stable_linear_systems
+from .learning.stable_ds import LinearSystems, StableFitError, fit_stable_linear_systems
 from .weighting import DEFAULT_HSMM_FORM, HSMM_FORMS, Weighting, make_weighting
 
 STABILITIES = ("auto", "certified", "via_points")
 ORDERS = (1, 2)
+TIME_KERNELS = ("learned", "equal")
 ATTRACTORS = ("free", "segment_ends")
 AUTO_MECHANISMS = ("gmm", "hsmm", "thsmm")
+TERMINAL_RATE = 3.0
+"""The last system contracts at least this many times per mean demonstration duration (1/s x s):
+a movement handed to it after a hold or a push still arrives within 1 % of the span by three
+times the movement's length. The other systems keep the slow common margin eps."""
+MIN_TRAVEL_RATIO = 0.6
+"""``stability="auto"`` keeps the certificate only if its rollouts travel at least this fraction of
+the demonstrations' path length (median), or if the via-point systems' do not either."""
+
+
+def _single_threaded_blas(function):
+    """Run ``function`` with one BLAS thread: learning multiplies small matrices (2000 x 30), which
+    threads do not speed up, and on a busy machine OpenBLAS's threads slowed one such product from
+    0.1 ms to 160 ms (measured here with two benchmark workers running)."""
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:          # pragma: no cover - threadpoolctl is a dependency
+            return function(*args, **kwargs)
+        with threadpool_limits(limits=1, user_api="blas"):
+            return function(*args, **kwargs)
+    return wrapper
 
 
 @dataclass
@@ -77,6 +104,9 @@ class Skill:
         fit_report: what :meth:`fit` measured to choose (violation fraction, training errors).
         order: 1 (the state is the position) or 2 (position and velocity: the HSMM's Gaussians,
             the weightings and the systems live on z = (x, v), the systems drive the acceleration).
+        time_centres, time_widths: (K,) steps: where the TIME weighting's kernels sit and their
+            standard deviations, from when each state is occupied in the demonstrations
+            (:func:`state_timing`); None: the paper's equal spacing.
     """
 
     hsmm: GaussianHSMM
@@ -89,14 +119,18 @@ class Skill:
     demos: list = field(default_factory=list)
     fit_report: dict = field(default_factory=dict)
     order: int = 1
+    time_centres: np.ndarray | None = None
+    time_widths: np.ndarray | None = None
 
     # -- learning -------------------------------------------------------------------------------
     @classmethod
+    @_single_threaded_blas
     def fit(cls, demos, dt: float, n_states: int | str = 6, *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
             form: str = DEFAULT_HSMM_FORM, order: int = 1, velocity_spread: float = 3.0,
+            time_kernels: str = "learned",
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
-            candidates=range(2, 13)) -> "Skill":
+            candidates=None) -> "Skill":
         """Learn a skill from demonstrations of any lengths.
 
         Args:
@@ -127,8 +161,13 @@ class Skill:
             velocity_spread: second order only: the weightings observe the velocity with this
                 many times the demonstrations' spread (:func:`spread_velocities`), since a
                 reproduction's speed departs from the demonstrated one more than its position.
+            time_kernels: "learned": the TIME weighting's kernels sit where and as long as each
+                state is occupied in the demonstrations (:func:`state_timing`), so TIME blends
+                the systems over the stretches they were fitted on; "equal": the paper's kernels,
+                equally spaced with half the spacing as their width.
             hsmm_options: extra keyword arguments of :class:`GaussianHSMM`.
-            candidates: the numbers of states tried with ``n_states="bic"`` or ``"aic"``.
+            candidates: the numbers of states tried with ``n_states="auto"`` (default
+                :data:`AUTO_STATES`), ``"bic"`` or ``"aic"`` (default 2 to 12).
 
         Returns:
             The skill; ``skill.fit_report`` says what was measured and chosen.
@@ -145,17 +184,31 @@ class Skill:
             raise ValueError(f"order must be 1 (position) or 2 (position and velocity), got {order!r}")
         duration = float(np.mean([len(x) for x in demos])) * dt
         eps = 0.4 / duration if eps is None else eps
+        terminal = max(eps, TERMINAL_RATE / duration)
         report = {}
-        if isinstance(n_states, str):
-            if n_states not in CRITERIA:
-                raise ValueError(f"n_states must be an integer or one of {', '.join(CRITERIA)}, got {n_states!r}")
-            n_states, table = select_n_states(demos, candidates, criterion=n_states, **(hsmm_options or {}))
-            report["n_states_table"] = [{k: row[k] for k in ("n_states", "bic", "aic") if k in row} for row in table]
         states = demos if order == 1 else [state_of(x, dt) for x in demos]
+        if isinstance(n_states, str):
+            if n_states == "auto":
+                options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
+                               order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
+                               hsmm_options=hsmm_options)
+                n_states, table = _states_by_reproduction(
+                    cls, demos, dt, AUTO_STATES if candidates is None else candidates, options)
+                report["n_states_table"] = table
+            elif n_states in CRITERIA:
+                n_states, table = select_n_states(states, range(2, 13) if candidates is None else candidates,
+                                                  criterion=n_states, **(hsmm_options or {}))
+                report["n_states_table"] = [{k: row[k] for k in ("n_states", "bic", "aic") if k in row}
+                                            for row in table]
+            else:
+                raise ValueError(f"n_states must be an integer or one of auto, {', '.join(CRITERIA)}, got {n_states!r}")
         hsmm = GaussianHSMM(n_states, **(hsmm_options or {})).fit(states)
         velocities = [np.gradient(x, dt, axis=0) if len(x) > 1 else np.zeros_like(x) for x in states]
         weights = [hsmm.predict_proba(x) for x in states]
         observer = hsmm if order == 1 else spread_velocities(hsmm, velocity_spread)
+        if time_kernels not in TIME_KERNELS:
+            raise ValueError(f"unknown time_kernels {time_kernels!r}; valid: {', '.join(TIME_KERNELS)}")
+        timing = state_timing(weights) if time_kernels == "learned" else (None, None)
         goal = np.mean([x[-1] for x in demos], axis=0)
         start = np.mean([x[0] for x in demos], axis=0)
         n_steps = int(round(np.mean([len(x) for x in demos])))
@@ -172,7 +225,7 @@ class Skill:
                 certified = kind == "certified"
                 systems = fit_second_order_systems(
                     states, accelerations, weights, duration=duration, eps=eps, step=dt, formulation=formulation,
-                    target=goal if certified else inner + [goal], certified=certified)
+                    target=goal if certified else inner + [goal], certified=certified, terminal_eps=terminal)
                 if not certified:
                     radius = capture * span * math.sqrt(systems.metric[0, 0])
                     systems = dataclasses.replace(systems, capture_radius=radius)
@@ -184,16 +237,21 @@ class Skill:
             else:
                 systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=inner + [goal],
                                                     capture_radius=capture * span, step=dt,
-                                                    formulation=formulation)
-            return cls(observer, systems, dt, start, n_steps, form, kind, demos, order=order)
+                                                    formulation=formulation, terminal_eps=terminal)
+            return cls(observer, systems, dt, start, n_steps, form, kind, demos, order=order,
+                       time_centres=timing[0], time_widths=timing[1])
 
         if stability != "auto":
             skill = make(stability)
         else:
             candidates = {kind: make(kind) for kind in ("certified", "via_points")}
-            errors = {kind: s.training_error() for kind, s in candidates.items()}
+            checks = {kind: s.reproduction_check() for kind, s in candidates.items()}
+            errors = {kind: c["rmse"] for kind, c in checks.items()}
             report["training_rmse"] = errors
-            keep = errors["certified"] <= auto_tolerance * errors["via_points"]
+            report["travel_ratio"] = {kind: c["travel_ratio"] for kind, c in checks.items()}
+            follows = {kind: c["travel_ratio"] >= MIN_TRAVEL_RATIO for kind, c in checks.items()}
+            keep = errors["certified"] <= auto_tolerance * errors["via_points"] and (
+                follows["certified"] or not follows["via_points"])
             skill = candidates["certified" if keep else "via_points"]
         report["chosen"] = skill.stability
         report["seconds"] = time.perf_counter() - t0
@@ -233,6 +291,9 @@ class Skill:
             options.setdefault("form", self.form)
         if weighting == "time":
             options.setdefault("n_steps", self.n_steps)
+            if self.time_centres is not None and "centres" not in options:
+                options["centres"] = self.time_centres
+                options.setdefault("sigma", self.time_widths)
         return make_weighting(weighting, self.hsmm, **options)
 
     def rollout(self, weighting, x0=None, n_steps: int | None = None, hold=None) -> tuple[np.ndarray, np.ndarray]:
@@ -264,22 +325,36 @@ class Skill:
         for n in range(n_steps):
             h = w.step(x)
             X[n], H[n] = x[:D], h
-            if not held[n + 1]:
+            if held[n + 1]:
+                if self.order == 2:
+                    x[D:] = 0.0               # held still: no velocity
+            elif self.order == 1:
                 x = x + dt * velocity(x, h)
-            elif self.order == 2:
-                x[D:] = 0.0                   # held still: no velocity
+            else:                             # (x, v) <- (x + dt v, v + dt a), as the point plant
+                a = velocity(x, h)[D:]
+                x = np.concatenate([x[:D] + dt * x[D:], x[D:] + dt * a])
         return X, H
 
     def training_error(self, mechanisms=AUTO_MECHANISMS) -> float:
         """Mean time-aligned RMSE of rollouts from each demonstration's start against it."""
+        return self.reproduction_check(mechanisms)["rmse"]
+
+    def reproduction_check(self, mechanisms=AUTO_MECHANISMS) -> dict:
+        """How rollouts from each demonstration's start follow it: ``rmse``, the mean time-aligned
+        RMSE, and ``travel_ratio``, the median over rollouts of the length of the path the
+        rollout travels over the demonstration's (a skill that stays put travels nothing; one
+        that lags far behind travels much less than the demonstration in the same time)."""
         if not self.demos:
             raise ValueError("the skill keeps no demonstrations (it was loaded from a file)")
-        errors = []
+        errors, ratios = [], []
         for name in mechanisms:
             for demo in self.demos:
                 X, _ = self.rollout(name, demo[0], len(demo))
                 errors.append(math.sqrt(float(np.mean(np.sum((X - demo) ** 2, axis=1)))))
-        return float(np.mean(errors))
+                travelled = float(np.sum(np.linalg.norm(np.diff(X, axis=0), axis=1)))
+                shown = float(np.sum(np.linalg.norm(np.diff(demo, axis=0), axis=1)))
+                ratios.append(travelled / shown if shown > 0 else 1.0)
+        return {"rmse": float(np.mean(errors)), "travel_ratio": float(np.median(ratios))}
 
     def with_goal(self, goal) -> "Skill":
         """The skill carried to end at ``goal``: its image under the similarity that fixes the start.
@@ -319,7 +394,8 @@ class Skill:
         pinned = slice(None) if systems.certified else slice(-1, None)
         b[pinned] = -np.einsum("kij,j->ki", systems.A[pinned], full)      # attractors exactly on the goal
         return Skill(hsmm, systems.with_offsets(b, full), self.dt, self.start.copy(), self.n_steps,
-                     self.form, self.stability, [], dict(self.fit_report, moved_goal=goal.tolist()), self.order)
+                     self.form, self.stability, [], dict(self.fit_report, moved_goal=goal.tolist()), self.order,
+                     self.time_centres, self.time_widths)
 
     # -- Drake and files ------------------------------------------------------------------------
     def policy(self, weighting, sampled: bool = False, period: float | None = None):
@@ -365,6 +441,9 @@ class Skill:
         meta = dict(metadata or {})
         meta["skill"] = {"dt": self.dt, "start": self.start.tolist(), "n_steps": self.n_steps, "form": self.form,
                          "stability": self.stability, "order": self.order}
+        if self.time_centres is not None:
+            meta["skill"]["time_centres"] = np.asarray(self.time_centres, float).tolist()
+            meta["skill"]["time_widths"] = np.asarray(self.time_widths, float).tolist()
         return save_model(path, self.hsmm, self.systems, meta)
 
     @classmethod
@@ -384,11 +463,88 @@ class Skill:
             start = _check_point(info["start"], systems.n_dims // systems.order, "skill start")
             n_steps = _check_count(info["n_steps"], "skill n_steps")
             form, stability = info["form"], info["stability"]
+            timing = [info.get(k) for k in ("time_centres", "time_widths")]
+            if (timing[0] is None) != (timing[1] is None):
+                raise ValueError("time_centres and time_widths come together")
+            if timing[0] is not None:
+                timing = [np.array(t, dtype=float) for t in timing]
+                if any(t.shape != (hsmm.n_states,) or not np.all(np.isfinite(t)) for t in timing) \
+                        or np.any(timing[1] <= 0):
+                    raise ValueError(f"time_centres/time_widths must be {hsmm.n_states} finite steps (widths > 0)")
             if form not in HSMM_FORMS or stability not in STABILITIES[1:]:
                 raise ValueError(f"unknown form {form!r} or stability {stability!r}")
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f"{path}: malformed skill record ({err})") from None
-        return cls(hsmm, systems, dt, start, n_steps, form, stability, order=order)
+        return cls(hsmm, systems, dt, start, n_steps, form, stability, order=order, time_centres=timing[0],
+                   time_widths=timing[1])
+
+
+AUTO_STATES = (4, 6, 8, 10, 12, 14, 16)
+"""The numbers of states ``n_states="auto"`` tries, in this order, until reproduction stops improving."""
+AUTO_IMPROVEMENT = 0.05
+
+
+def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, list]:
+    """The number of states after which reproducing unseen demonstrations stops improving.
+
+    With four demonstrations or more, skills with via-point systems are learned from every other
+    demonstration and scored on the others (time-aligned RMSE of GMM, HSMM and tHSMM rollouts
+    from their starts); with fewer, on the demonstrations themselves. Candidates are tried in
+    increasing order; the search stops at the first that improves on the best so far by less
+    than 5 % (``AUTO_IMPROVEMENT``), or that leaves fewer than ``4 (D + 1)`` samples per state
+    of the learning half, and keeps the best.
+    """
+    candidates = sorted({int(k) for k in candidates})
+    if not candidates or candidates[0] < 1:
+        raise ValueError(f"n_states candidates must be integers >= 1, got {candidates!r}")
+    learn, held = (demos[::2], demos[1::2]) if len(demos) >= 4 else (demos, demos)
+    samples = sum(len(x) for x in learn)
+    per_state = 4 * (demos[0].shape[1] * options["order"] + 1)
+    table, best = [], None
+    for k in candidates:
+        if best is not None and samples < per_state * k:
+            break
+        try:
+            skill = cls.fit(learn, dt, k, stability="via_points", **options)
+        except (ValueError, StableFitError) as err:
+            table.append({"n_states": k, "error": str(err)})
+            if best is None:
+                continue
+            break
+        skill.demos = held
+        rmse = skill.training_error()
+        table.append({"n_states": k, "heldout_rmse": rmse})
+        if best is None or rmse < best[1]:
+            improved = best is None or rmse < (1.0 - AUTO_IMPROVEMENT) * best[1]
+            best = (k, rmse)
+            if not improved:
+                break
+        else:
+            break
+    if best is None:
+        raise ValueError(f"no candidate number of states could be learned: {table}")
+    return best[0], table
+
+
+def state_timing(weights) -> tuple[np.ndarray, np.ndarray]:
+    """(K,) centres and (K,) widths (steps, the first being 1) of each state's occupancy.
+
+    From the state posteriors of the demonstrations (a list of (N_m, K)): the centre of state i
+    is the mean over demonstrations of its posterior-weighted mean step, its width half its mean
+    occupancy (the paper's kernels are half their spacing wide), at least one step. A state no
+    demonstration occupies sits where equal spacing would put it.
+    """
+    K = weights[0].shape[1]
+    n_mean = float(np.mean([len(h) for h in weights]))
+    mass = np.array([h.sum(axis=0) for h in weights])                          # (M, K)
+    steps = [np.arange(1, len(h) + 1) for h in weights]
+    first = np.array([n @ h for n, h in zip(steps, weights)])                  # (M, K)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centre = np.where(mass > 1e-9, first / mass, np.nan)
+    equal = (np.arange(K) + 0.5) * n_mean / K
+    centres = np.array([np.nanmean(centre[:, i]) if np.any(np.isfinite(centre[:, i])) else equal[i] for i in range(K)])
+    widths = np.maximum(1.0, 0.5 * mass.mean(axis=0))
+    return centres, widths
 
 
 def spread_velocities(hsmm: GaussianHSMM, factor: float) -> GaussianHSMM:

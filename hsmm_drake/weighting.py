@@ -120,19 +120,31 @@ class TimeWeighting(Weighting):
     """Eq. (2): Gaussian kernels in time with centres equally spaced over ``n_steps``.
 
     Centres are mu_i = (i + 1/2) n_steps / K (steps, the first step being n = 1) and the standard
-    deviation ``sigma`` defaults to half the spacing n_steps / K.
+    deviation ``sigma`` defaults to half the spacing n_steps / K. Given ``centres`` (K,) (for
+    example when each state is occupied in the demonstrations, :meth:`hsmm_drake.skill.Skill.fit`),
+    the kernels sit there instead, with ``sigma`` a number or one per state.
     """
 
     name = "time"
 
-    def __init__(self, n_states: int, n_dims: int, n_steps: float, sigma: float | None = None):
+    def __init__(self, n_states: int, n_dims: int, n_steps: float, sigma=None, centres=None):
         if not np.isfinite(n_steps) or n_steps <= 0:
             raise ValueError(f"time weighting: n_steps must be > 0, got {n_steps!r}")
         spacing = n_steps / n_states
-        self.centres = (np.arange(n_states) + 0.5) * spacing
-        self.sigma = 0.5 * spacing if sigma is None else float(sigma)
-        if not np.isfinite(self.sigma) or self.sigma <= 0:
-            raise ValueError(f"time weighting: sigma must be > 0, got {sigma!r}")
+        if centres is None:
+            self.centres = (np.arange(n_states) + 0.5) * spacing
+        else:
+            self.centres = np.array(centres, dtype=float)
+            if self.centres.shape != (n_states,) or not np.all(np.isfinite(self.centres)):
+                raise ValueError(f"time weighting: centres must be {n_states} finite steps, got {centres!r}")
+        sigma = np.full(n_states, 0.5 * spacing) if sigma is None else np.array(sigma, dtype=float)
+        if sigma.ndim == 0:
+            sigma = np.full(n_states, float(sigma))
+        if sigma.shape != (n_states,):
+            raise ValueError(f"time weighting: sigma must be a number or {n_states} numbers, got shape {sigma.shape}")
+        self.sigma = sigma
+        if not np.all(np.isfinite(self.sigma)) or np.any(self.sigma <= 0):
+            raise ValueError(f"time weighting: sigma must be > 0 (a number or one per state), got {sigma!r}")
         super().__init__(n_states, n_dims)
 
     def initial_state(self):
@@ -431,7 +443,7 @@ def make_weighting(name: str, model, **options) -> Weighting:
     Args:
         name: one of "time", "gmm", "hmm", "thmm", "hsmm", "thsmm", "generalized", "timespace".
         model: a fitted GaussianMixture, GaussianHMM or GaussianHSMM; its output Gaussians are shared.
-        options: ``n_steps``, ``sigma`` (time); ``form``, ``dmax``, ``duration_scale`` (hsmm, thsmm,
+        options: ``n_steps``, ``sigma``, ``centres`` (time); ``form``, ``dmax``, ``duration_scale`` (hsmm, thsmm,
             generalized); ``w1``, ``w2`` (generalized); ``time`` (timespace: a number in [0, 1], or
             one per state; ``dmax``, ``duration_scale`` too).
     """
@@ -449,8 +461,9 @@ def make_weighting(name: str, model, **options) -> Weighting:
         n_steps = options.pop("n_steps", None)
         n_steps = _default_n_steps(model) if n_steps is None else _validate.real("n_steps", n_steps, low=1.0)
         sigma = options.pop("sigma", None)
-        sigma = None if sigma is None else _validate.real("sigma", sigma, low=0.0, low_open=True)
-        w = TimeWeighting(model.n_states, gaussians.n_dims, n_steps, sigma)
+        if sigma is not None and np.ndim(sigma) == 0:
+            sigma = _validate.real("sigma", sigma, low=0.0, low_open=True)
+        w = TimeWeighting(model.n_states, gaussians.n_dims, n_steps, sigma, options.pop("centres", None))
     elif name == "gmm":
         w = GMMWeighting(gaussians)
     elif name in ("hmm", "thmm"):

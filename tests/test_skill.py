@@ -246,11 +246,13 @@ def test_lasa_protocol_targets_on_two_shapes(shape):
         from bench_lasa import evaluate_shape
     finally:
         sys.path.remove(str(BENCHMARKS))
-    result = evaluate_shape((shape, 6, "auto", {}))
+    result = evaluate_shape((shape, "auto", {"n_states": 6}))
     dmp = result["mechanisms"]["dmp"]["rmse"]
     for name, m in result["mechanisms"].items():
-        if name == "dmp":
+        if name in ("dmp", "promp", "gmr"):
+            assert np.isfinite(m["rmse"]) and m["rmse"] > 0, name
             continue
+        assert m["arrive_start"] == m["arrive_start_of"] and m["arrive_hold"] == m["arrive_hold_of"], name
         assert m["end_distance_max"] < 0.5 and m["settled"] and not m["cycling"], name
         assert m["moved_goal_end_distance_max"] < 0.5, name
     for name in ("hsmm", "thsmm"):

@@ -91,7 +91,7 @@ def full_matrices(A: np.ndarray) -> np.ndarray:
 def fit_second_order_systems(states, accelerations, weights, *, omega: float | None = None, duration: float,
                              eps: float, target=None, certified: bool = False, capture_radius: float = 0.0,
                              step: float | None = None, formulation: str = "blended",
-                             solver: str = "clarabel") -> LinearSystems:
+                             solver: str = "clarabel", terminal_eps: float | None = None) -> LinearSystems:
     """Fit K second-order systems ``vdot = A_i z + b_i`` that contract in one metric P.
 
     Args:
@@ -106,6 +106,8 @@ def fit_second_order_systems(states, accelerations, weights, *, omega: float | N
         certified: all systems share the goal and P is stored as their certificate.
         capture_radius: the blend hands over to the last system within this P-distance of the goal.
         step: Euler step (s) at which every map ``I + step F_i`` contracts in P too.
+        terminal_eps: a larger margin for the last system (as in
+            :func:`~hsmm_drake.learning.stable_ds.fit_stable_linear_systems`).
 
     Returns:
         :class:`LinearSystems` on the full state (A (K, 2D, 2D), b (K, 2D)), with ``metric`` P.
@@ -136,7 +138,8 @@ def fit_second_order_systems(states, accelerations, weights, *, omega: float | N
     best = None
     for w in omegas:
         try:
-            fit = _fit_at(Zs, Ys, Hs, D, targets, w, eps, step, formulation, solver)
+            fit = _fit_at(Zs, Ys, Hs, D, targets, w, eps, step, formulation, solver,
+                          eps if terminal_eps is None else max(eps, terminal_eps))
         except StableFitError:
             if omega is not None or w == omegas[-1] and best is None:
                 raise
@@ -150,7 +153,7 @@ def fit_second_order_systems(states, accelerations, weights, *, omega: float | N
                          step=step, metric=P.copy(), order=2)
 
 
-def _fit_at(Z, Y, H, D, targets, omega, eps, step, formulation, solver):
+def _fit_at(Z, Y, H, D, targets, omega, eps, step, formulation, solver, terminal_eps):
     """One constrained fit at reference frequency omega: (F, c, cost, P, F_init, c_init)."""
     mu = Z[:, :D].mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((Z[:, :D] - mu) ** 2, axis=1)))) or 1.0
@@ -166,7 +169,7 @@ def _fit_at(Z, Y, H, D, targets, omega, eps, step, formulation, solver):
     data = _Data(columns=columns, features=features, y=y, H=H, mu=mu, s_v=1.0, targets=targets, offset=offset,
                  centres=np.zeros((len(targets), D)))
     z0 = _weighted_least_squares(data)
-    prog, z = _program(data, D, eps * tau, None if step is None else step / tau, formulation)
+    prog, z = _program(data, D, eps * tau, None if step is None else step / tau, formulation, terminal_eps * tau)
     result, name = _solve(prog, z, z0, solver)
     if not result.is_success():
         raise StableFitError(f"second-order fit with {name} failed: {_status_text(result)}")
@@ -179,7 +182,7 @@ def _fit_at(Z, Y, H, D, targets, omega, eps, step, formulation, solver):
     return F, c, cost, P, F0, c0
 
 
-def _program(data: _Data, D: int, eps: float, step: float | None, formulation: str):
+def _program(data: _Data, D: int, eps: float, step: float | None, formulation: str, terminal_eps: float):
     """The program in dimensionless units: F~ = [[0, I], [A~]] contracts in P0 (x) I."""
     from pydrake.solvers import MathematicalProgram
     from scipy.linalg import solve_continuous_lyapunov
@@ -191,13 +194,17 @@ def _program(data: _Data, D: int, eps: float, step: float | None, formulation: s
     z = prog.NewContinuousVariables(D * C, "z")
     Zv = z.reshape(D, C)
     top = np.hstack([np.zeros((D, D)), np.eye(D)])
-    for i in range(len(data.targets)):
+    K = len(data.targets)
+    for i in range(K):
         o = data.offset[i]
+        rate = terminal_eps if i == K - 1 else eps
+        if step is not None and step * rate >= 1:
+            rate = eps
         F = np.vstack([top.astype(object), Zv[:, o:o + 2 * D]])
         with np.errstate(invalid="ignore"):
-            prog.AddLinearMatrixInequalityConstraint(-(F.T @ P + P @ F) - 2.0 * eps * P)
+            prog.AddLinearMatrixInequalityConstraint(-(F.T @ P + P @ F) - 2.0 * rate * P)
             if step is not None:
-                rho = 1.0 - step * eps
+                rho = 1.0 - step * rate
                 PM = P @ (np.eye(2 * D) + step * F)
                 prog.AddLinearMatrixInequalityConstraint(np.block([[rho * P, PM.T], [PM, rho * P]]))
     Q, c, k = _quadratic_cost(data, formulation)

@@ -339,6 +339,7 @@ def fit_stable_linear_systems(
     step: float | None = None,
     formulation: str = "blended",
     solver: str = "clarabel",
+    terminal_eps: float | None = None,
 ) -> LinearSystems:
     """Fit K linear systems with ``A_i^T P + P A_i <= -2 eps P`` to demonstrations.
 
@@ -366,6 +367,9 @@ def fit_stable_linear_systems(
             (the field actually executed); ``"per_state"`` minimises
             ``sum_i sum_n h_in^2 ||A_i x_n + b_i - xdot_n||^2`` (decoupled per system).
         solver: ``"clarabel"`` (default) or ``"scs"``.
+        terminal_eps: a larger margin (>= eps) for the last system only, so that a movement that
+            was held or pushed far from its path, and is handed to the last system, still
+            arrives quickly; None: eps. The stored ``eps`` stays the common margin.
 
     Returns:
         The fitted :class:`LinearSystems` (with the least-squares initialisation attached). Its
@@ -390,7 +394,10 @@ def fit_stable_linear_systems(
     data = _prepare(X, Y, H, targets)
     z_init = _weighted_least_squares(data)
     A_init, b_init = _unscale(z_init, data)
-    prog, z = _build_program(data, formulation, eps, metric, step)
+    terminal = eps if terminal_eps is None else max(eps, _validate_eps(terminal_eps))
+    if step is not None and step * terminal >= 1:
+        terminal = eps
+    prog, z = _build_program(data, formulation, eps, metric, step, terminal)
     result, solver_name = _solve(prog, z, z_init, solver)
     A, b = _unscale(np.asarray(result.GetSolution(z)), data)
     A, b = _verify_stability(A, b, eps, result, solver_name, data.centres, metric)
@@ -703,8 +710,10 @@ def _quadratic_cost(data: _Data, formulation: str) -> tuple[np.ndarray, np.ndarr
 # --------------------------------------------------------------------------------------------
 
 
-def _build_program(data: _Data, formulation: str, eps: float, metric: np.ndarray, step: float | None = None):
-    """Build the MathematicalProgram; return it and the vector of decision variables z."""
+def _build_program(data: _Data, formulation: str, eps: float, metric: np.ndarray, step: float | None = None,
+                   terminal_eps: float | None = None):
+    """Build the MathematicalProgram; return it and the vector of decision variables z. The last
+    system's margin is ``terminal_eps`` (default eps)."""
     from pydrake.solvers import MathematicalProgram
 
     D = data.y.shape[1]
@@ -712,16 +721,18 @@ def _build_program(data: _Data, formulation: str, eps: float, metric: np.ndarray
     prog = MathematicalProgram()
     z = prog.NewContinuousVariables(D * C, "z")
     Z = z.reshape(D, C)
-    for i in range(len(data.targets)):
+    K = len(data.targets)
+    for i in range(K):
         A = Z[:, data.offset[i]:data.offset[i] + D]
+        rate = terminal_eps if i == K - 1 and terminal_eps is not None else eps
         # numpy's object-dtype loops report spurious FP flags raised inside Drake's symbolic
         # operators ("invalid value encountered in add"); nothing numeric happens here.
         with np.errstate(invalid="ignore"):
-            lmi = -(A.T @ metric + metric @ A) - 2.0 * eps * metric
+            lmi = -(A.T @ metric + metric @ A) - 2.0 * rate * metric
             prog.AddLinearMatrixInequalityConstraint(lmi)
             if step is not None:
                 # ||I + step A||_P <= rho  <=>  [[rho P, M^T P], [P M, rho P]] >= 0, M = I + step A
-                rho = 1.0 - step * eps
+                rho = 1.0 - step * rate
                 PM = metric @ (np.eye(D) + step * A)
                 prog.AddLinearMatrixInequalityConstraint(np.block([[rho * metric, PM.T], [PM, rho * metric]]))
     Q, c, k = _quadratic_cost(data, formulation)

@@ -31,6 +31,7 @@ class SShapeConfig:
                                        # its goal in every quadratic sense: a certificate costs 26 % RMSE)
     formulation: str = "blended"       # stable-systems fit
     order: int = 1                     # the paper's first-order skill (2: position and velocity)
+                                       # TIME's kernels are the paper's (equally spaced)
     eps: float | None = None           # contraction margin (1/s); None: Skill.fit's default
     skip_tolerance: float = 0.1        # of the demonstrations' bounding-box diagonal
     seed: int = 0
@@ -40,7 +41,8 @@ def learn(config: SShapeConfig) -> Skill:
     """Fit the shared HSMM and the shared stable linear systems from the demonstrations."""
     demos, dt = load_lasa(config.shape, config.n_samples)
     return Skill.fit(demos, dt, config.n_states, stability=config.stability, eps=config.eps,
-                     formulation=config.formulation, form=config.form, order=config.order)
+                     formulation=config.formulation, form=config.form, order=config.order,
+                     time_kernels="equal")
 
 
 def mean_demo(skill: Skill) -> np.ndarray:

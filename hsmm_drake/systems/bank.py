@@ -11,7 +11,8 @@ from ..learning.stable_ds import LinearSystems
 class LinearSystemBank(LeafSystem):
     """velocity_command = sum_i h_i (A_i x + b_i).
 
-    With a ``capture_radius`` the weights hand over to the last system near ``goal``
+    With a ``capture_radius`` the weights hand over to the last system near ``goal`` (distances in
+    ``capture_metric``, the identity by default)
     (:meth:`~hsmm_drake.learning.stable_ds.LinearSystems.blend_weights`); the field is evaluated
     by :meth:`~hsmm_drake.learning.stable_ds.LinearSystems.velocity_into`, as a numpy rollout does.
 
@@ -19,7 +20,7 @@ class LinearSystemBank(LeafSystem):
     direct feedthrough from both inputs.
     """
 
-    def __init__(self, A, b, goal=None, capture_radius: float = 0.0):
+    def __init__(self, A, b, goal=None, capture_radius: float = 0.0, capture_metric=None):
         super().__init__()
         A = _validate.array("A", A, ndim=3)
         b = _validate.array("b", b, ndim=2)
@@ -32,8 +33,10 @@ class LinearSystemBank(LeafSystem):
         capture_radius = _validate.real("capture_radius", capture_radius, low=0.0)
         if capture_radius:
             goal = _validate.array("goal", goal, shape=(d,))
+        if capture_metric is not None:
+            capture_metric = _validate.array("capture_metric", capture_metric, shape=(d, d))
         systems = LinearSystems(A=A, b=b, A_init=A, b_init=b, eps=0.0, solver="", goal=goal,
-                                capture_radius=float(capture_radius))
+                                capture_radius=float(capture_radius), metric=capture_metric)
         self._field = systems.velocity_into_function()
         self._position = self.DeclareVectorInputPort("position", d)
         self._weights = self.DeclareVectorInputPort("weights", k)
@@ -44,8 +47,9 @@ class LinearSystemBank(LeafSystem):
 
     @classmethod
     def from_systems(cls, systems) -> "LinearSystemBank":
-        """From a hsmm_drake.learning.stable_ds.LinearSystems (with its goal capture)."""
-        return cls(systems.A, systems.b, systems.goal, systems.capture_radius)
+        """From a hsmm_drake.learning.stable_ds.LinearSystems (with its goal capture, measured in
+        the systems' metric)."""
+        return cls(systems.A, systems.b, systems.goal, systems.capture_radius, systems.contraction_metric)
 
     def _calc_velocity(self, context, output: BasicVector):
         x, h = self._position.Eval(context), self._weights.Eval(context)

@@ -83,6 +83,6 @@ class KinematicPointPlant(LeafSystem):
             a = self._velocity.Eval(context)
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"KinematicPointPlant: input 'acceleration_command' is not finite at step {step}: {a}")
-            z = z + self.dt * np.concatenate([z[d:], a])
+            z = np.concatenate([z[:d] + self.dt * z[d:], z[d:] + self.dt * a])
         discrete_state.set_value(self._x, z)
         return EventStatus.Succeeded()

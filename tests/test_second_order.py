@@ -1,0 +1,244 @@
+"""Second-order skills (the paper's footnote 1) and the failure classes of handwriting nobody tuned on.
+
+Small sizes: 4 demonstrations of 100 samples (dt = 0.02 s) of the test shapes of hsmm_drake.shapes.
+"""
+
+import numpy as np
+import pytest
+
+from hsmm_drake.learning.second_order import fit_second_order_systems, reference_metric, state_of
+from hsmm_drake.learning.stable_ds import contraction_rates, euler_norms
+from hsmm_drake.metrics import resampled_rmse
+from hsmm_drake.shapes import SHAPES, make_shape
+from hsmm_drake.skill import Skill
+
+
+@pytest.fixture(scope="module")
+def skills():
+    out = {}
+    for name in ("stem", "loop", "crossing"):
+        demos, dt = make_shape(name, n_demos=4, n_samples=100, dt=0.02)
+        out[name] = (demos, Skill.fit(demos, dt, 6, order=2))
+    return out
+
+
+def span(demos):
+    return float(np.linalg.norm(np.ptp(np.vstack(demos), axis=0)))
+
+
+def test_shapes_are_validated_and_deterministic():
+    a, dt = make_shape("stem", n_demos=3, n_samples=50, seed=4)
+    b, _ = make_shape("stem", n_demos=3, n_samples=50, seed=4)
+    assert dt == 0.01 and len(a) == 3 and all(x.shape == (50, 2) for x in a)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    for name in SHAPES:
+        demos, _ = make_shape(name, n_demos=2, n_samples=40)
+        for x in demos:                      # each demonstration starts and ends at rest
+            v = np.gradient(x, axis=0)
+            assert np.linalg.norm(v[0]) < 1e-2 * span(demos) and np.linalg.norm(v[-1]) < 1e-2 * span(demos)
+    with pytest.raises(ValueError, match="unknown test shape 'zigzag'"):
+        make_shape("zigzag")
+    with pytest.raises(ValueError, match="n_samples"):
+        make_shape("loop", n_samples=3)
+
+
+def test_the_stem_is_retraced():
+    """The stem goes up and comes back down the same line: the first pass and the way back
+    overlap (what a first-order field on position cannot follow with position-only weights)."""
+    demos, _ = make_shape("stem", n_demos=1, n_samples=200)
+    x = demos[0]
+    top = int(np.argmax(x[:, 1]))
+    assert np.ptp(x[:top, 0]) < 1.0 and np.ptp(x[top:top + 60, 0]) < 1.5   # both passes on one line
+    assert x[top, 1] - x[top + 60, 1] > 0.6 * (x[top, 1] - x[0, 1])
+
+
+def test_second_order_systems_contract_in_their_metric_and_keep_their_structure(skills):
+    demos, skill = skills["stem"]
+    sy = skill.systems
+    D = 2
+    assert sy.order == 2 and sy.n_dims == 4 and sy.metric is not None
+    np.testing.assert_array_equal(sy.A[:, :D, :D], 0.0)
+    np.testing.assert_array_equal(sy.A[:, :D, D:], np.broadcast_to(np.eye(D), (sy.n_systems, D, D)))
+    np.testing.assert_array_equal(sy.b[:, :D], 0.0)
+    assert np.all(contraction_rates(sy.A, sy.metric) <= -sy.eps * (1 - 1e-5))
+    assert np.all(euler_norms(sy.A, skill.dt, sy.metric) <= 1 - 0.5 * skill.dt * sy.eps)
+    goal = np.concatenate([skill.goal, np.zeros(D)])             # the last system rests at the goal
+    np.testing.assert_allclose(sy.A[-1] @ goal + sy.b[-1], 0.0, atol=1e-9 * (1 + np.abs(sy.b).max()))
+
+
+def test_reference_metric_is_a_lyapunov_matrix_of_its_oscillator():
+    for omega, scale in ((2.0, 1.0), (7.5, 30.0)):
+        P, rate = reference_metric(2, omega, scale)
+        F0 = np.array([[0.0, 1.0], [-omega ** 2, -2 * omega]])
+        F = np.kron(F0, np.eye(2))
+        assert np.all(np.linalg.eigvalsh(P) > 0) and rate < 0
+        np.testing.assert_allclose(contraction_rates(F[None], P)[0], rate, rtol=1e-9)
+
+
+def test_certified_second_order_blend_decreases_V_for_any_convex_weights():
+    """A literal check of the certificate: V = (z - z*)^T P (z - z*) decreases along
+    sum_i h_i (F_i z + c_i) at random states, for random convex weights."""
+    demos, dt = make_shape("hook", n_demos=3, n_samples=80, dt=0.025)
+    states = [state_of(x, dt) for x in demos]
+    acc = [np.gradient(z[:, 2:], dt, axis=0) for z in states]
+    K = 3
+    weights = [np.repeat(np.eye(K), [27, 27, 26], axis=0) for _ in demos]
+    goal = np.mean([x[-1] for x in demos], axis=0)
+    sy = fit_second_order_systems(states, acc, weights, duration=2.0, eps=0.2, target=goal, certified=True, step=dt)
+    assert sy.certified and np.allclose(sy.lyapunov, sy.metric)
+    rng = np.random.default_rng(0)
+    zstar = np.concatenate([goal, np.zeros(2)])
+    for _ in range(500):
+        z = zstar + rng.normal(scale=[10, 10, 30, 30])
+        h = rng.dirichlet(np.ones(K))
+        zdot = sum(h[i] * (sy.A[i] @ z + sy.b[i]) for i in range(K))
+        e = z - zstar
+        V, Vdot = e @ sy.lyapunov @ e, 2 * e @ sy.lyapunov @ zdot
+        assert Vdot <= -2 * sy.eps * V * (1 - 1e-6)
+
+
+@pytest.mark.parametrize("mechanism", ["thsmm", "gmm", "hsmm", "time"])
+def test_second_order_rollout_equals_the_drake_diagram_with_a_hold(skills, mechanism):
+    from hsmm_drake.scenes.s_shape import reproduce
+
+    _, skill = skills["crossing"]
+    X, H = skill.rollout(mechanism, None, 140, hold=[(30, 70)])
+    Xd, Hd = reproduce(skill, skill.weighting(mechanism), 140, hold=[(30, 70)])
+    np.testing.assert_allclose(Xd, X, atol=1e-12)
+    np.testing.assert_allclose(Hd, H, atol=1e-12)
+    np.testing.assert_array_equal(X[30:71], np.broadcast_to(X[30], (41, 2)))     # held still
+
+
+def test_policy_ports_of_a_second_order_skill(skills):
+    _, skill = skills["loop"]
+    policy = skill.policy("thsmm")
+    assert [policy.get_input_port(i).get_name() for i in range(policy.num_input_ports())] == ["position", "velocity"]
+    assert {policy.get_output_port(i).get_name() for i in range(policy.num_output_ports())} == \
+        {"acceleration_command", "weights"}
+    ctx = policy.CreateDefaultContext()
+    x, v = skill.start + 0.5, np.array([1.0, -2.0])
+    policy.GetInputPort("position").FixValue(ctx, x)
+    policy.GetInputPort("velocity").FixValue(ctx, v)
+    h = policy.GetOutputPort("weights").Eval(ctx)
+    z = np.concatenate([x, v])
+    expected = skill.systems.velocity(z, h)[2:]
+    np.testing.assert_allclose(policy.GetOutputPort("acceleration_command").Eval(ctx), expected, atol=1e-12)
+
+
+def test_a_second_order_model_file_round_trips_and_a_broken_structure_is_refused(skills, tmp_path):
+    from hsmm_drake.io import ModelFileError
+
+    _, skill = skills["stem"]
+    path = skill.save(tmp_path / "stem.npz")
+    loaded = Skill.load(path)
+    assert loaded.order == 2 and np.array_equal(loaded.time_centres, skill.time_centres)
+    for m in ("time", "hsmm", "gmm"):
+        np.testing.assert_array_equal(loaded.rollout(m)[0], skill.rollout(m)[0])
+    with np.load(path) as f:
+        entries = dict(f)
+    entries["systems_A"] = entries["systems_A"].copy()
+    entries["systems_A"][0, 0, 2] = 0.5                      # no longer xdot = v
+    np.savez(tmp_path / "broken.npz", **entries)
+    with pytest.raises(ModelFileError, match=r"\[0, I\]"):
+        Skill.load(tmp_path / "broken.npz")
+
+
+# -- the failure classes (issue 20), each as a test that the first implementation failed ----------
+
+def test_retraced_stroke_goes_up_and_comes_back_down(skills):
+    """Class 1: the second-order HSMM and tHSMM climb the stem and come back down the same line."""
+    demos, skill = skills["stem"]
+    top = np.mean([x[:, 1].max() for x in demos])
+    for m in ("hsmm", "thsmm"):
+        X, _ = skill.rollout(m, demos[0][0], len(demos[0]))
+        assert X[:, 1].max() >= top - 0.1 * span(demos)
+        assert resampled_rmse(X, demos[0]) <= 0.08 * span(demos)
+
+
+def test_closed_shape_auto_keeps_a_skill_that_moves(skills):
+    """Class 2: the loop starts next to its goal; auto must not keep a skill that stays put."""
+    demos, skill = skills["loop"]
+    assert skill.fit_report["travel_ratio"][skill.stability] >= 0.6
+    assert skill.stability == "via_points"          # the certified one stays put
+    assert skill.fit_report["travel_ratio"]["certified"] < 0.6
+    for m in ("time", "hsmm", "thsmm"):
+        X, _ = skill.rollout(m, demos[0][0], len(demos[0]))
+        travelled = np.sum(np.linalg.norm(np.diff(X, axis=0), axis=1))
+        assert travelled >= 0.8 * np.sum(np.linalg.norm(np.diff(demos[0], axis=0), axis=1))
+
+
+def test_closed_shape_first_order_auto_also_moves():
+    demos, dt = make_shape("loop", n_demos=4, n_samples=100, dt=0.02)
+    skill = Skill.fit(demos, dt, 6, order=1)
+    assert skill.stability == "via_points" and skill.fit_report["travel_ratio"]["via_points"] >= 0.6
+
+
+def test_no_timing_lag_on_the_closed_shape(skills):
+    """Class 4: the time-driven reproduction of the loop keeps to the demonstrated timing."""
+    demos, skill = skills["loop"]
+    for m in ("time", "thsmm"):
+        X, _ = skill.rollout(m, demos[0][0], len(demos[0]))
+        assert resampled_rmse(X, demos[0]) <= 0.05 * span(demos)
+
+
+def test_crossing_path_crosses_itself(skills):
+    demos, skill = skills["crossing"]
+    X, _ = skill.rollout("thsmm", demos[0][0], len(demos[0]))
+    assert _self_crossings(X) >= 1 and resampled_rmse(X, demos[0]) <= 0.06 * span(demos)
+
+
+def test_time_driven_mechanisms_arrive_after_a_hold_of_a_third(skills):
+    """Class 5: after a hold of a third of the movement, TIME, tHSMM and HSMM are within 1 % of the
+    span from the goal by 3 x the movement's length."""
+    for demos, skill in skills.values():
+        T = skill.n_steps
+        for m in ("time", "thsmm", "hsmm"):
+            X, _ = skill.rollout(m, None, 3 * T, hold=[(T // 3, 2 * T // 3)])
+            assert np.linalg.norm(X[-1] - skill.goal) <= 0.01 * span(demos), (m, skill.stability)
+
+
+def test_time_kernels_follow_the_learned_occupancy(skills):
+    from hsmm_drake.skill import state_timing
+
+    demos, skill = skills["stem"]
+    H = [np.repeat(np.eye(3), [10, 30, 20], axis=0)]
+    centres, widths = state_timing(H)
+    np.testing.assert_allclose(centres, [5.5, 25.5, 50.5])
+    np.testing.assert_allclose(widths, [5.0, 15.0, 10.0])
+    w = skill.weighting("time")
+    np.testing.assert_allclose(w.centres, skill.time_centres)
+    assert np.all(np.diff(skill.time_centres) > 0)
+
+
+def test_n_states_auto_stops_where_heldout_reproduction_stops_improving():
+    demos, dt = make_shape("hook", n_demos=4, n_samples=80, dt=0.025)
+    skill = Skill.fit(demos, dt, "auto", candidates=(3, 5, 7), order=1)
+    table = skill.fit_report["n_states_table"]
+    tried = [row["n_states"] for row in table]
+    assert tried == [3, 5, 7][:len(tried)] and skill.n_states in tried
+    best = min(table, key=lambda r: r.get("heldout_rmse", np.inf))
+    assert skill.n_states == best["n_states"]
+    with pytest.raises(ValueError, match="n_states must be an integer or one of auto"):
+        Skill.fit(demos, dt, "many")
+
+
+def test_order_is_validated():
+    demos, dt = make_shape("hook", n_demos=2, n_samples=40)
+    with pytest.raises(ValueError, match="order must be 1"):
+        Skill.fit(demos, dt, 3, order=3)
+    with pytest.raises(ValueError, match="velocity_spread"):
+        Skill.fit(demos, dt, 3, order=2, velocity_spread=0.0)
+
+
+def _self_crossings(X) -> int:
+    """Number of pairs of non-adjacent segments of the polyline X that intersect."""
+    P, Q = X[:-1], X[1:]
+    count = 0
+    for i in range(len(P)):
+        a, b = P[i], Q[i]
+        c, d = P[i + 2:], Q[i + 2:]
+        def orient(p, q, r):
+            return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+        hit = (orient(a, b, c) != orient(a, b, d)) & (orient(c, d, a) != orient(c, d, b))
+        count += int(hit.sum())
+    return count
