@@ -396,6 +396,9 @@ def perturbed_rollout(skill, weighting, perturbation=None, x0=None, n_steps: int
     """
     from .skill import _check_count, _check_point
 
+    if getattr(skill, "order", 1) != 1:
+        raise ValueError("perturbed rollouts take first-order skills (Skill.fit(order=1)); this skill is of "
+                         f"order {skill.order}: use Skill.rollout(hold=...) for holds")
     if isinstance(perturbation, (list, tuple)):
         perturbation = Sequence(tuple(perturbation))
     perturbation = NoPerturbation() if perturbation is None else perturbation

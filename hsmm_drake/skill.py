@@ -128,7 +128,7 @@ class Skill:
     def fit(cls, demos, dt: float, n_states: int | str = 6, *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
             form: str = DEFAULT_HSMM_FORM, order: int = 1, velocity_spread: float = 3.0,
-            time_kernels: str = "learned",
+            time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
             candidates=None) -> "Skill":
         """Learn a skill from demonstrations of any lengths.
@@ -165,6 +165,8 @@ class Skill:
                 state is occupied in the demonstrations (:func:`state_timing`), so TIME blends
                 the systems over the stretches they were fitted on; "equal": the paper's kernels,
                 equally spaced with half the spacing as their width.
+            terminal_rate: the last system's margin, in 1 / (mean duration) (:data:`TERMINAL_RATE`);
+                None: the common margin eps, as before.
             hsmm_options: extra keyword arguments of :class:`GaussianHSMM`.
             candidates: the numbers of states tried with ``n_states="auto"`` (default
                 :data:`AUTO_STATES`), ``"bic"`` or ``"aic"`` (default 2 to 12).
@@ -184,14 +186,14 @@ class Skill:
             raise ValueError(f"order must be 1 (position) or 2 (position and velocity), got {order!r}")
         duration = float(np.mean([len(x) for x in demos])) * dt
         eps = 0.4 / duration if eps is None else eps
-        terminal = max(eps, TERMINAL_RATE / duration)
+        terminal = eps if terminal_rate is None else max(eps, _check_rate(terminal_rate) / duration)
         report = {}
         states = demos if order == 1 else [state_of(x, dt) for x in demos]
         if isinstance(n_states, str):
             if n_states == "auto":
                 options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
                                order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
-                               hsmm_options=hsmm_options)
+                               terminal_rate=terminal_rate, hsmm_options=hsmm_options)
                 n_states, table = _states_by_reproduction(
                     cls, demos, dt, AUTO_STATES if candidates is None else candidates, options)
                 report["n_states_table"] = table
@@ -623,6 +625,13 @@ def _check_point(x, D, name) -> np.ndarray:
     if not np.all(np.isfinite(x)):
         raise ValueError(f"{name} contains NaN or inf: {x}")
     return x.copy()
+
+
+def _check_rate(rate) -> float:
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(rate) or rate <= 0:
+        raise ValueError(f"terminal_rate must be a finite number > 0 or None, got {rate!r}")
+    return float(rate)
 
 
 def _check_count(n, name) -> int:

@@ -16,6 +16,21 @@ from ..progress import progress_bar, say
 from ._common import Command, add_common, number, setup_logging
 
 
+def _states(text: str):
+    """--states: a positive integer, or auto / bic / aic."""
+    import argparse
+
+    if text in ("auto", "bic", "aic"):
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, auto, bic or aic, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, auto, bic or aic, got {text!r}")
+    return value
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("files", nargs="+", type=Path, help="demonstration files (.npy, .npz, .csv, .txt)")
     parser.add_argument("-o", "--output", type=Path, default=Path("skill.npz"),
@@ -25,7 +40,10 @@ def add_arguments(parser) -> None:
                         help="the first column of each file is time (s): dt is read from it")
     parser.add_argument("--delimiter", default=None, help="column separator of text files "
                                                           "(default: ',' for .csv, whitespace for .txt)")
-    parser.add_argument("--states", type=int, default=6, help="number of states K (default: 6)")
+    parser.add_argument("--states", type=_states, default=6,
+                        help="number of states K, or auto (held-out reproduction), bic or aic (default: 6)")
+    parser.add_argument("--order", type=int, choices=(1, 2), default=1,
+                        help="1: the state is the position; 2: position and velocity (default: 1)")
     parser.add_argument("--stability", choices=("auto", "certified", "via_points"), default="auto",
                         help="how the linear systems are made to arrive (default: auto; see the README)")
     parser.add_argument("--eps", type=float, default=None, help="contraction margin (1/s) of every system "
@@ -53,7 +71,7 @@ def run(args) -> int:
         f"{max(map(len, demos))} samples, dt = {dt:.6g} s")
     with progress_bar(1, "fit", "skill") as bar:
         skill = Skill.fit(demos, dt, args.states, stability=args.stability, eps=args.eps,
-                          attractors=args.attractors, form=args.form)
+                          attractors=args.attractors, form=args.form, order=args.order)
         bar.update(1)
     report = skill.fit_report
     errors = report.get("training_rmse")

@@ -63,7 +63,7 @@ def run(args) -> int:
         "model": str(args.model), "n_steps": n_steps, "dt": skill.dt, "holds": holds, "units": args.units,
         "goal": None if skill.goal is None else skill.goal.tolist(), "weightings": metrics})
     if not args.no_html:
-        D = skill.systems.n_dims
+        D = skill.n_positions
         scale = 0.5 / span                       # the movement about half a metre wide in the viewer
         outputs["html"] = record_point_reproductions(
             args.out / "reproduction.html", [], {c.key: runs[c.label][0] for c in choices}, skill.dt,

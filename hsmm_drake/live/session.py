@@ -207,6 +207,9 @@ def build_live(task: str, skill: Skill, meshcat: Meshcat, choice: WeightingChoic
         raise ValueError(f"the knob's lam must lie in [0, 1], got {lam}")
     selector = make_selector(skill, choice)
     initial = selector.index_of(choice, lam, DEFAULT_WEIGHTING[task])
+    if getattr(skill, "order", 1) != 1:
+        raise ValueError(f"the live session runs first-order skills; this one is of order {skill.order} "
+                         "(learn it with Skill.fit(order=1) or hsmm-drake fit --order 1)")
     dims = skill.systems.n_dims
     if (task == "s-shape") != (dims == 2):
         raise ValueError(f"the {task} task needs a {'2' if task == 's-shape' else '3'}-D skill, this one is {dims}-D")

@@ -219,6 +219,8 @@ def learn_skill(demos: Demonstrations, n_states: int, downsample: int, reg: floa
     ``reg`` (m^2) is added to every output covariance: 1e-4 gives each Gaussian at least 1 cm of
     spread, the order of the compliant arm's tracking error, so that a position-driven weighting
     does not switch to a wrong state because the arm is a centimetre off the demonstrations.
+    They stay first order with the common margin for every system (the measured melody and
+    railway figures are of these skills).
     ``attractors="segment_ends"`` makes each linear system contract towards the point where its
     state's segment ends, so that a time-driven weighting that has moved on pulls the arm
     straight towards the current via point; ``"free"`` leaves the b_i free.
@@ -226,7 +228,7 @@ def learn_skill(demos: Demonstrations, n_states: int, downsample: int, reg: floa
     positions, period = demos
     sampled = [np.asarray(x, dtype=float)[::downsample] for x in positions]
     return Skill.fit(sampled, period * downsample, n_states, stability="via_points", eps=eps,
-                     formulation=formulation, attractors=attractors,
+                     formulation=formulation, attractors=attractors, order=1, terminal_rate=None,
                      hsmm_options={"reg": reg, "reg_scale": 1.0, "n_iter": n_iter})   # reg in m^2, absolute
 
 

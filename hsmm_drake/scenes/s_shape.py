@@ -42,7 +42,7 @@ def learn(config: SShapeConfig) -> Skill:
     demos, dt = load_lasa(config.shape, config.n_samples)
     return Skill.fit(demos, dt, config.n_states, stability=config.stability, eps=config.eps,
                      formulation=config.formulation, form=config.form, order=config.order,
-                     time_kernels="equal")
+                     time_kernels="equal", terminal_rate=None)
 
 
 def mean_demo(skill: Skill) -> np.ndarray:

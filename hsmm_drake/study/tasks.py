@@ -63,7 +63,7 @@ def learn_skill(spec: SkillSpec):
                 from ..data import load_lasa
                 from ..skill import Skill
                 demos, dt = load_lasa(options["shape"], options["n_samples"])
-                skill = Skill.fit(demos, dt, options["n_states"], stability=options["stability"])
+                skill = Skill.fit(demos, dt, options["n_states"], stability=options["stability"], order=1)
             else:
                 from .robot import movement_duration, task_config
                 config = task_config(spec.task, options)
