@@ -247,7 +247,8 @@ class Skill:
             skill = make(stability)
         else:
             candidates = {kind: make(kind) for kind in ("certified", "via_points")}
-            checks = {kind: s.reproduction_check() for kind, s in candidates.items()}
+            checks = {kind: s.reproduction_check(demos=_spread_subset(demos, AUTO_DEMOS))
+                      for kind, s in candidates.items()}
             errors = {kind: c["rmse"] for kind, c in checks.items()}
             report["training_rmse"] = errors
             report["travel_ratio"] = {kind: c["travel_ratio"] for kind, c in checks.items()}
@@ -341,16 +342,18 @@ class Skill:
         """Mean time-aligned RMSE of rollouts from each demonstration's start against it."""
         return self.reproduction_check(mechanisms)["rmse"]
 
-    def reproduction_check(self, mechanisms=AUTO_MECHANISMS) -> dict:
+    def reproduction_check(self, mechanisms=AUTO_MECHANISMS, demos=None) -> dict:
         """How rollouts from each demonstration's start follow it: ``rmse``, the mean time-aligned
         RMSE, and ``travel_ratio``, the median over rollouts of the length of the path the
         rollout travels over the demonstration's (a skill that stays put travels nothing; one
-        that lags far behind travels much less than the demonstration in the same time)."""
-        if not self.demos:
+        that lags far behind travels much less than the demonstration in the same time).
+        ``demos``: the demonstrations to compare with (default: the skill's own)."""
+        demos = self.demos if demos is None else demos
+        if not demos:
             raise ValueError("the skill keeps no demonstrations (it was loaded from a file)")
         errors, ratios = [], []
         for name in mechanisms:
-            for demo in self.demos:
+            for demo in demos:
                 X, _ = self.rollout(name, demo[0], len(demo))
                 errors.append(math.sqrt(float(np.mean(np.sum((X - demo) ** 2, axis=1)))))
                 travelled = float(np.sum(np.linalg.norm(np.diff(X, axis=0), axis=1)))
@@ -481,47 +484,54 @@ class Skill:
                    time_widths=timing[1])
 
 
+AUTO_DEMOS = 5
+"""``stability="auto"`` compares the candidates on at most this many demonstrations (spread over them)."""
+
+
+def _spread_subset(demos, n: int) -> list:
+    """At most n of the demonstrations, evenly spread over the list (all of them if fewer)."""
+    if len(demos) <= n:
+        return list(demos)
+    return [demos[int(i)] for i in np.linspace(0, len(demos) - 1, n).round()]
+
+
 AUTO_STATES = (4, 6, 8, 10, 12, 14, 16)
 """The numbers of states ``n_states="auto"`` tries, in this order, until reproduction stops improving."""
 AUTO_IMPROVEMENT = 0.05
 
 
 def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, list]:
-    """The number of states after which reproducing unseen demonstrations stops improving.
+    """The number of states after which reproducing the demonstrations stops improving.
 
-    With four demonstrations or more, skills with via-point systems are learned from every other
-    demonstration and scored on the others (time-aligned RMSE of GMM, HSMM and tHSMM rollouts
-    from their starts); with fewer, on the demonstrations themselves. Candidates are tried in
-    increasing order; the search stops at the first that improves on the best so far by less
-    than 5 % (``AUTO_IMPROVEMENT``), or that leaves fewer than ``4 (D + 1)`` samples per state
-    of the learning half, and keeps the best.
+    Candidates are tried in increasing order, each a skill with via-point systems learned from
+    every demonstration and scored by the time-aligned RMSE of its GMM, HSMM and tHSMM rollouts
+    from (at most five of) the demonstrations' starts. The search stops at the first candidate
+    that improves on the best so far by less than 5 % (``AUTO_IMPROVEMENT``), or that would leave
+    fewer than ``4 (D + 1)`` samples per state, and keeps the best.
     """
     candidates = sorted({int(k) for k in candidates})
     if not candidates or candidates[0] < 1:
         raise ValueError(f"n_states candidates must be integers >= 1, got {candidates!r}")
-    learn, held = (demos[::2], demos[1::2]) if len(demos) >= 4 else (demos, demos)
-    samples = sum(len(x) for x in learn)
+    scored = _spread_subset(demos, AUTO_DEMOS)
+    samples = sum(len(x) for x in demos)
     per_state = 4 * (demos[0].shape[1] * options["order"] + 1)
     table, best = [], None
     for k in candidates:
         if best is not None and samples < per_state * k:
             break
         try:
-            skill = cls.fit(learn, dt, k, stability="via_points", **options)
+            skill = cls.fit(demos, dt, k, stability="via_points", **options)
         except (ValueError, StableFitError) as err:
             table.append({"n_states": k, "error": str(err)})
             if best is None:
                 continue
             break
-        skill.demos = held
-        rmse = skill.training_error()
-        table.append({"n_states": k, "heldout_rmse": rmse})
+        rmse = skill.reproduction_check(demos=scored)["rmse"]
+        table.append({"n_states": k, "rmse": rmse})
+        improved = best is None or rmse < (1.0 - AUTO_IMPROVEMENT) * best[1]
         if best is None or rmse < best[1]:
-            improved = best is None or rmse < (1.0 - AUTO_IMPROVEMENT) * best[1]
             best = (k, rmse)
-            if not improved:
-                break
-        else:
+        if not improved:
             break
     if best is None:
         raise ValueError(f"no candidate number of states could be learned: {table}")

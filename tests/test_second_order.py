@@ -210,14 +210,17 @@ def test_time_kernels_follow_the_learned_occupancy(skills):
     assert np.all(np.diff(skill.time_centres) > 0)
 
 
-def test_n_states_auto_stops_where_heldout_reproduction_stops_improving():
+def test_n_states_auto_stops_where_reproduction_stops_improving():
     demos, dt = make_shape("hook", n_demos=4, n_samples=80, dt=0.025)
     skill = Skill.fit(demos, dt, "auto", candidates=(3, 5, 7), order=1)
     table = skill.fit_report["n_states_table"]
     tried = [row["n_states"] for row in table]
     assert tried == [3, 5, 7][:len(tried)] and skill.n_states in tried
-    best = min(table, key=lambda r: r.get("heldout_rmse", np.inf))
+    best = min(table, key=lambda r: r.get("rmse", np.inf))
     assert skill.n_states == best["n_states"]
+    scores = [r["rmse"] for r in table]
+    # every candidate but the last improved on the best before it by 5 % or more
+    assert all(b < 0.95 * min(scores[:i + 1]) for i, b in enumerate(scores[1:-1]))
     with pytest.raises(ValueError, match="n_states must be an integer or one of auto"):
         Skill.fit(demos, dt, "many")
 
