@@ -4,16 +4,16 @@ The paper perturbs its skills one way, a hold, and leaves "a thorough analysis w
 types of perturbation" to future work. Each type here is a small frozen dataclass with an onset
 and a duration, loadable from YAML (:func:`perturbation_from_dict`, :func:`load_perturbation`):
 
-==============  ====================================================================================
-kind            what a person does
-==============  ====================================================================================
-``hold``        holds the hand still (the paper's)
-``push``        pushes it: a force impulse of a direction and a magnitude
-``slow_down``   resists it: a viscous drag for a while
+================  ====================================================================================
+kind              what a person does
+================  ====================================================================================
+``hold``          holds the hand still (the paper's)
+``push``          pushes it: a force impulse of a direction and a magnitude
+``slow_down``     resists it: a viscous drag for a while
 ``displacement``  grabs it, moves it to another point and lets it go
-``sequence``    several of the above, one after the other (``items``, each with its own onset)
-``none``        nothing: the unperturbed reproduction, as a row of a study
-==============  ====================================================================================
+``sequence``      several of the above, one after the other (``items``, each with its own onset)
+``none``          nothing: the unperturbed reproduction, as a row of a study
+================  ====================================================================================
 
 Onset and duration are in ``unit``: ``"fraction"`` of the movement (its nominal duration: the
 skill's ``n_steps`` samples for the point, the task's demonstrated duration on the WAM) or
@@ -97,8 +97,11 @@ class _Timed:
     """Onset and duration, in ``unit`` ("fraction" of the movement or "s")."""
 
     onset: float
+    """When it begins, in ``unit`` from the start of the movement."""
     duration: float
+    """How long it lasts, in ``unit`` (> 0)."""
     unit: str = "fraction"
+    """"fraction" (of the movement's duration) or "s"."""
 
     def check(self, where: str = "perturbation") -> None:
         if self.unit not in UNITS:
@@ -123,7 +126,10 @@ class _Directed(_Timed):
     """A timed perturbation along ``direction`` over ``distance`` (a fraction of the span)."""
 
     direction: Union[str, tuple] = "normal"
+    """A vector, or relative to the motion at the onset: "forward", "backward" or "normal" (to the left)."""
     distance: float = 0.1
+    """Point tasks: how far it moves the point, as a fraction of the span (the diagonal of the
+    demonstrations' bounding box)."""
 
     def check(self, where: str = "perturbation") -> None:
         super().check(where)
@@ -137,6 +143,7 @@ class Push(_Directed):
     ``force`` (WAM: N, constant over the duration), along ``direction``."""
 
     force: float = 20.0
+    """WAM tasks: the push's constant force (N)."""
     kind: ClassVar[str] = "push"
 
     def check(self, where: str = "perturbation") -> None:
@@ -150,7 +157,9 @@ class SlowDown(_Timed):
     WAM a viscous drag of ``damping`` N s/m."""
 
     factor: float = 0.25
+    """Point tasks: the velocity is multiplied by this, in [0, 1)."""
     damping: float = 100.0
+    """WAM tasks: the drag coefficient (N s/m)."""
     kind: ClassVar[str] = "slow_down"
 
     def check(self, where: str = "perturbation") -> None:
@@ -183,6 +192,7 @@ class Sequence:
     must not overlap, and share one unit)."""
 
     items: tuple = ()
+    """The perturbations (mappings with their own ``kind``), in the order they happen."""
     kind: ClassVar[str] = "sequence"
 
     def check(self, where: str = "perturbation") -> None:

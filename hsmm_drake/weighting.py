@@ -12,6 +12,7 @@ HSMM forms (option ``form``):
         segment's term (sum over d up to n, starting from pi) so that the first segment need not end
         at n = 1. While no segment can end at n (all those probabilities are zero) the weights fall
         back to the occupancy.
+
 A state with no outgoing transition (the end of a left-right model) renews its own segment in these
 filters, so the weights stay on it once the movement is over.
 """

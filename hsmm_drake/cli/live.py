@@ -2,7 +2,7 @@
 
 Learns the task's skill (or loads ``--model``), starts Drake's Meshcat, prints its URL and
 simulates the task paced at real time until Ctrl-C or the page's Stop button; the task starts
-again when it ends or on Reset. The page's controls (open "Controls" at its top right):
+again when it ends or on Reset. The page's controls (open "Controls" at its top right)::
 
   Hold (key H)        grab the hand where it is; click again to let go
   Push (key P)        push with the force and direction of the sliders (up to 30 N); click again to stop

@@ -2,9 +2,9 @@
 
 The teacher, during some demonstrations, is held for a while and then shows how the task should
 recover: catch up on its timing (a melody) or resume where it stopped (a train on its track).
-:func:`estimate_time_weight` picks the time-space knob ``lam`` (:class:`~hsmm_drake.weighting.
-TimeSpaceWeighting`), or one value per state, under which the skill's own reproduction with the
-same holds best matches those demonstrations.
+:func:`estimate_time_weight` picks the time-space knob ``lam``
+(:class:`~hsmm_drake.weighting.TimeSpaceWeighting`), or one value per state, under which the
+skill's own reproduction with the same holds best matches those demonstrations.
 
 Why least squares on the reproduced path: the knob changes what the skill *does* after a hold,
 not a probability the HSMM assigns to a demonstration (the HSMM has no model of a person holding

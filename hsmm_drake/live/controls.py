@@ -4,24 +4,24 @@
 of simulated time, reads them (``GetButtonClicks``, ``GetSliderValue``) into its discrete state,
 which its output ports show:
 
-==================  ======  =============================================================
-control             kind    effect
-==================  ======  =============================================================
-``Hold``            button  toggle: the first click grabs the hand where it is, the second
-                            releases it (output ``hold``); key H
-``Push``            button  toggle: push with the force set by the sliders below, until
-                            clicked again (output ``push_force``); key P
-``push force (N)``  slider  0 to ``max_force`` (30 N, what the compliant controller is
-                            specified to yield to)
-``push direction``  slider  azimuth (deg) in the horizontal plane of the world, from +x
-                            towards +y; in the plane of the drawing for a 2-D skill
-``push elevation``  slider  (3-D only) elevation (deg) above the horizontal plane
-``weighting: X``    button  one per entry of the selector: X drives the robot from now on
-                            (output ``selection``)
-``time-space knob`` slider  lam in [0, 1]; moving it selects the knob entry (if any)
-``Reset``           button  restart the task (output ``requests``; releases hold and push); key R
-``Stop``            button  end the session (output ``requests``)
-==================  ======  =============================================================
+===================  ======  =============================================================
+control              kind    effect
+===================  ======  =============================================================
+``Hold``             button  toggle: the first click grabs the hand where it is, the second
+                             releases it (output ``hold``); key H
+``Push``             button  toggle: push with the force set by the sliders below, until
+                             clicked again (output ``push_force``); key P
+``push force (N)``   slider  0 to ``max_force`` (30 N, what the compliant controller is
+                             specified to yield to)
+``push direction``   slider  azimuth (deg) in the horizontal plane of the world, from +x
+                             towards +y; in the plane of the drawing for a 2-D skill
+``push elevation``   slider  (3-D only) elevation (deg) above the horizontal plane
+``weighting: X``     button  one per entry of the selector: X drives the robot from now on
+                             (output ``selection``)
+``time-space knob``  slider  lam in [0, 1]; moving it selects the knob entry (if any)
+``Reset``            button  restart the task (output ``requests``; releases hold and push); key R
+``Stop``             button  end the session (output ``requests``)
+===================  ======  =============================================================
 
 A click counts once: the state keeps the click counts seen so far, and a toggle flips by the
 parity of the new clicks (two clicks between two reads leave it as it was). The panel has no

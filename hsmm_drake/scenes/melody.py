@@ -41,8 +41,8 @@ class MelodyConfig(TaskConfig):
     first_time: float = 2.0          # from the start pose to the first button
     press_time: float = 0.5          # down onto the cap, across it, and up again
     move_time: float = 2.2           # from one button to the next
-    position_noise: float = 0.004
-    timing_noise: float = 0.04
+    position_noise: float = 0.004    # m, per via point, between demonstrations
+    timing_noise: float = 0.04       # relative, per segment, between demonstrations
     hold_after_white: float = 0.3    # the default hold begins this long after the arm leaves white
 
     @property

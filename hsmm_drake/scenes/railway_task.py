@@ -240,15 +240,15 @@ class RailwayTask(RobotTask):
     from the coupling path (GMM / tHSMM) and when the car passes s = 0.6 m (demonstrations:
     6.0-6.1 s):
 
-    ==================  ===========  =============
-    eps, attractors     deviation    t(s = 0.6 m)
-    ==================  ===========  =============
-    1e-3, free          4.5 / 5.5 mm 6.2 / 6.1 s
-    0.3, free           5 / 6 mm     6.2 / 6.0 s
-    1, free             6 / 8 mm     6.5 / 5.8 s
-    1, segment ends     4 / 7 mm     8.9 / 6.0 s
-    3, segment ends     12 / 9 mm    3.5 / 5.3 s
-    ==================  ===========  =============
+    ==================  =============  =============
+    eps, attractors     deviation      t(s = 0.6 m)
+    ==================  =============  =============
+    1e-3, free          4.5 / 5.5 mm   6.2 / 6.1 s
+    0.3, free           5 / 6 mm       6.2 / 6.0 s
+    1, free             6 / 8 mm       6.5 / 5.8 s
+    1, segment ends     4 / 7 mm       8.9 / 6.0 s
+    3, segment ends     12 / 9 mm      3.5 / 5.3 s
+    ==================  =============  =============
 
     The melody's choice (eps = 3 towards the segment ends, a margin that lets a time-driven
     weighting catch up) makes the GMM rush the train through the curves at 1.7x the taught

@@ -52,7 +52,7 @@ class TaskConfig:
     eps: float = 1e-3                # contraction margin of the linear systems (1/s)
     attractors: str = "segment_ends"  # the via-point systems' own points ("free" or "segment_ends")
     hold_duration: float = 1.1       # (s) of the default hold, as in the paper
-    seed: int = 0
+    seed: int = 0                    # of the teacher's noise between demonstrations
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -194,7 +194,7 @@ def held_demonstrations(task: RobotTask, n_demos: int = 1, hold=None, seed_offse
 def estimate_task_time_weight(task: RobotTask, skill: Skill, demos: Demonstrations | None = None,
                               hold=None, per_state: bool = False):
     """The time-space knob the held demonstrations ask for
-    (:func:`hsmm_drake.learning.estimate_time_weight` on the skill's kinematic reproduction,
+    (:func:`hsmm_drake.learning.time_weight.estimate_time_weight` on the skill's kinematic reproduction,
     at the skill's sample period), with the teacher's hold as recorded (a pause detector would
     also find the button presses of the melody, which are part of the task). Returns
     (estimate, the held demonstrations as learned)."""

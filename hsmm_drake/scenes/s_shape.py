@@ -21,18 +21,18 @@ PAPER_MECHANISMS = ("time", "gmm", "hmm", "thmm", "hsmm", "thsmm")
 @dataclasses.dataclass
 class SShapeConfig:
     """Settings of the experiment; the defaults are the paper's (K = 6, T = 200, hold 95-160 of 260)."""
-    shape: str = "Sshape"
+    shape: str = "Sshape"              # the LASA shape learned
     n_samples: int = 200               # T of a normal reproduction
-    n_states: int = 6
+    n_states: int = 6                  # K, the paper's
     hold: tuple[int, int] = (95, 160)  # iterations during which the point is held
-    n_steps_perturbed: int = 260
+    n_steps_perturbed: int = 260       # length of a held reproduction (iterations)
     form: str = "occupancy"            # the HSMM forward variable's form
-    stability: str = "via_points"      # Skill.fit's formulation; see the README (the S moves away from
-                                       # its goal in every quadratic sense: a certificate costs 26 % RMSE)
+    stability: str = "via_points"      # Skill.fit's formulation: via points, the paper's (each system
+                                       # contracts towards its own point); "auto" lets Skill.fit choose
     formulation: str = "blended"       # stable-systems fit
     eps: float | None = None           # contraction margin (1/s); None: Skill.fit's default
     skip_tolerance: float = 0.1        # of the demonstrations' bounding-box diagonal
-    seed: int = 0
+    seed: int = 0                      # recorded with the results (the experiment draws nothing at random)
 
 
 def learn(config: SShapeConfig) -> Skill:

@@ -1,5 +1,5 @@
 """The WAM station: a scenario described by data, and one builder that turns it into a closed
-Diagram with named ports, in the manner of RussTedrake/manipulation's ``MakeHardwareStation``.
+Diagram with named ports, in the manner of RussTedrake/manipulation's ``MakeHardwareStation``::
 
     velocity_command ─▶┌─────────────────── station ───────────────────┐─▶ wam.state
                        │ CartesianCompliantController ──torque──▶ plant │─▶ wam.tip_position
@@ -100,11 +100,13 @@ class WamScenario:
     initial_positions: list[float] = field(default_factory=list)
     """Arm joint positions at t = 0; empty: the defaults of the directives."""
     control_period: float = 0.002
+    """Period (s) of the compliant controller's update (the paper's 2 ms control loop)."""
     controller: CompliantControllerConfig = field(default_factory=CompliantControllerConfig)
     perturbations: list[PerturbationConfig] = field(default_factory=list)
     """Holds and pushes of the end effector; the station does not apply them:
     :func:`make_perturbation_source` turns them into a force source wired outside."""
     grasps: list[GraspConfig] = field(default_factory=list)
+    """Compliant grasps between the hand and objects of the scene (the railway's car)."""
     visualization_period: float = 1.0 / 32.0
     """Meshcat publish (and recording frame) period, when a Meshcat is given."""
     camera_position: list[float] = field(default_factory=list)

@@ -7,7 +7,7 @@ the robot compliant, so that a person can stop it by holding its end effector.
 
 The control law, evaluated in the periodic update of every control period h (u = desired
 velocity, J = [J_w; J_v] the 6 x n spatial Jacobian of the end-effector point E, M the mass
-matrix incl. rotor inertia):
+matrix incl. rotor inertia)::
 
     a_n    = (u_n - u_{n-1}) / h                      numerical derivative (paper)
     a_f    = a_f,prev + beta * (a_n - a_f,prev)       first-order low pass, beta = h / (tau + h)
@@ -149,6 +149,7 @@ class CartesianCompliantController(LeafSystem):
         1: R_d (row-major 3 x 3), the orientation target (set at initialization);
         2: q_0, the posture target (set at initialization);
         3: tau, the torque held until the next update.
+
     Both events (initialization, periodic) compute the torque; :meth:`calc_torque` returns
     what an update at the context's inputs would store.
 
