@@ -3,8 +3,8 @@
 For each perturbation type of the point tasks, ``<kind>.png``: the lag and the path error
 against the time-space knob (lam: 0 = GMM, 1 = tHSMM), one thin line per skill (its median over
 onsets, durations and seeds) and the median of all runs with their interquartile range and
-10-90 % range; beside it the other mechanisms (median and interquartile range) on the same
-axes. ``overview.png`` puts the four types' medians together, with the delay in arriving at the
+10-90 % range, GMM and tHSMM drawn as the knob's ends (lam 0 and 1); beside it the other
+mechanisms (median and interquartile range) on the same scale. ``overview.png`` puts the four types' medians together, with the delay in arriving at the
 goal beside the lag. ``summary.md`` tabulates every
 perturbation type x weighting (and the robot tasks' own outcomes), and the failures.
 """
@@ -64,25 +64,35 @@ def knob_figure(df, kind: str, path: Path, title: str = "") -> Path:
 
     runs = df[(df.kind == kind) & df.task.isin(POINT_TASKS)]
     normal = df[(df.kind == "none") & df.task.isin(POINT_TASKS)]
-    knob = runs[np.isfinite(runs.knob) & (runs.mechanism == "timespace")]
+    # The knob's family: the timespace weightings and its corners, GMM (lam 0) and tHSMM (lam 1),
+    # which the tables name so (WeightingSpec.knob); the other mechanisms stand beside it.
+    knob = runs[np.isfinite(runs.knob)]
     others = [w for w in weighting_order(runs) if w not in set(knob.weighting)]
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), gridspec_kw={"width_ratios": [3, 1.4]}, squeeze=False)
+    # sharey: one scale per row, fitted to the knob's and the other mechanisms' data together
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), gridspec_kw={"width_ratios": [3, 1.4]}, squeeze=False,
+                             sharey="row")
     lams = np.sort(knob.knob.unique())
     for row, (metric, label) in enumerate(METRICS.items()):
         ax, side = axes[row]
         for _, per_skill in knob.groupby("skill"):
             med = per_skill.groupby("knob")[metric].median()
-            ax.plot(med.index, med.values, color="0.6", lw=0.6, alpha=0.6)
+            ax.plot(med.index, med.values, ".-", color="0.6", lw=0.6, ms=3, alpha=0.6)
         q = np.array([_quantiles(knob[knob.knob == lam][metric]) for lam in lams]).reshape(-1, 5)
         if len(lams):
             ax.fill_between(lams, q[:, 0], q[:, 4], color="C0", alpha=0.12, label="10-90 % of runs")
             ax.fill_between(lams, q[:, 1], q[:, 3], color="C0", alpha=0.3, label="interquartile range")
             ax.plot(lams, q[:, 2], "o-", color="C0", lw=2.2, label="median of all runs")
         if metric == "path_error" and len(normal):
-            nk = normal[normal.mechanism == "timespace"]
+            nk = normal[np.isfinite(normal.knob)]
             med = nk.groupby("knob")[metric].median()
-            ax.plot(med.index, med.values, "--", color="k", lw=1.2, label="unperturbed (median)")
-        ax.plot([], [], color="0.6", lw=0.6, label="one skill (median)")
+            if len(med):
+                ax.plot(med.index, med.values, "x--", color="k", lw=1.2, label="unperturbed (median)")
+        if knob.skill.nunique():
+            ax.plot([], [], ".-", color="0.6", lw=0.6, ms=3, label="one skill (median)")
+        for lam, name in ((0.0, "GMM"), (1.0, "tHSMM")):
+            if lam in set(lams):
+                ax.annotate(name, (lam, q[list(lams).index(lam), 2]), textcoords="offset points",
+                            xytext=(4, 6), fontsize=8)
         ax.set_xlabel("time-space knob lam (0 = GMM, 1 = tHSMM)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -98,7 +108,9 @@ def knob_figure(df, kind: str, path: Path, title: str = "") -> Path:
                 nm = [normal[normal.weighting == w][metric].median() for w in others]
                 side.plot(x, nm, "_", color="k", ms=14, label="unperturbed")
         side.set_xticks(x, [_short_label(w) for w in others], rotation=45, ha="right", fontsize=8)
-        side.set_ylim(ax.get_ylim())
+        side.set_xlim(-0.5, max(len(others), 1) - 0.5)
+        if not others:
+            side.text(0.5, 0.5, "none in this study", transform=side.transAxes, ha="center", color="0.4")
         side.grid(alpha=0.3)
         side.set_title("other mechanisms (median, IQR)", fontsize=9)
     n_skills = runs.skill.nunique()
@@ -119,7 +131,7 @@ def overview_figure(df, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    point = df[df.task.isin(POINT_TASKS) & (df.mechanism == "timespace") & np.isfinite(df.knob)]
+    point = df[df.task.isin(POINT_TASKS) & np.isfinite(df.knob)]        # the knob, GMM (0) and tHSMM (1)
     point = point.assign(relative_delay=point.arrival_delay / point.duration_s)
     metrics = {"lag": METRICS["lag"], "relative_delay": "arrival delay (fraction of the perturbation's duration)",
                "path_error": METRICS["path_error"]}
@@ -132,7 +144,7 @@ def overview_figure(df, path: Path) -> Path:
             ax.plot(q.index, q[0.5], "o-", color=f"C{i}", label=kind, ms=4)
     base = point[point.kind == "none"].groupby("knob")["path_error"].median()
     if len(base):
-        axes[2].plot(base.index, base.values, "k--", lw=1, label="unperturbed")
+        axes[2].plot(base.index, base.values, "kx--", lw=1, label="unperturbed")
     for ax, label in zip(axes, metrics.values()):
         ax.set_xlabel("time-space knob lam (0 = GMM, 1 = tHSMM)")
         ax.set_ylabel(label, fontsize=9)
