@@ -36,8 +36,10 @@ def commands() -> dict[str, Command]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    # allow_abbrev=False: an option is spelled out in full, so that "fit --out DIR" is refused
+    # instead of being read as "--output DIR" (fit writes a file, not a folder).
     parser = argparse.ArgumentParser(
-        prog="hsmm-drake",
+        prog="hsmm-drake", allow_abbrev=False,
         description="Robot skills as blends of stable linear systems weighted by HSMM-family filters "
                     "(Calinon et al., IROS 2011), on Drake.")
     from hsmm_drake import __version__
@@ -45,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"hsmm_drake {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="subcommand", required=True)
     for name, command in sorted(commands().items()):
-        p = sub.add_parser(name, help=command.help,
+        p = sub.add_parser(name, help=command.help, allow_abbrev=False,
                            description=(command.description or command.help).replace("``", ""),
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         command.add_arguments(p)

@@ -38,6 +38,12 @@ def add_common(parser: argparse.ArgumentParser, out: str | None = None) -> None:
                         help="log the learning (EM iterations), every sweep run and full tracebacks")
 
 
+WEIGHTING_HELP = ("a mechanism (time, gmm, hmm, thmm, hsmm, thsmm), the time-space knob 'timespace:time=L' "
+                  "(L in [0, 1]: 0 is gmm, 1 is thsmm), the generalized weighting of eq. (6) 'w1=A,w2=B', "
+                  "or 'name:option=value,...'")
+"""What --weighting accepts (the text WeightingChoice.parse reads)."""
+
+
 def weighting_argument(text: str) -> WeightingChoice:
     """argparse type of --weighting: the parse error's own message reaches the user."""
     try:
@@ -49,8 +55,7 @@ def weighting_argument(text: str) -> WeightingChoice:
 def add_weighting(parser: argparse.ArgumentParser, default_help: str) -> None:
     """--weighting (repeatable) and --w1/--w2 (the generalized weighting of eq. 6)."""
     parser.add_argument("--weighting", "-w", action="append", type=weighting_argument, metavar="W",
-                        help="a mechanism (time, gmm, hmm, thmm, hsmm, thsmm), 'w1=A,w2=B' or "
-                             f"'name:option=value'; repeat for several (default: {default_help})")
+                        help=f"{WEIGHTING_HELP}; repeat for several (default: {default_help})")
     parser.add_argument("--w1", type=float, default=None, help="with --w2: add the generalized weighting "
                                                                "(eq. 6) at (w1, w2), each in [0, 1]")
     parser.add_argument("--w2", type=float, default=None, help="see --w1")

@@ -27,7 +27,7 @@ def add_arguments(parser) -> None:
                                                           "(default: ',' for .csv, whitespace for .txt)")
     parser.add_argument("--states", type=int, default=6, help="number of states K (default: 6)")
     parser.add_argument("--stability", choices=("auto", "certified", "via_points"), default="auto",
-                        help="how the linear systems are made to arrive (default: auto; see the README)")
+                        help="how the linear systems are made to arrive (default: auto; see the stability guide of the docs)")
     parser.add_argument("--eps", type=float, default=None, help="contraction margin (1/s) of every system "
                                                                 "(default: 0.4 / mean demonstration duration)")
     parser.add_argument("--attractors", choices=("free", "segment_ends"), default="free",

@@ -22,11 +22,11 @@ import time
 from pathlib import Path
 
 from ..progress import say
-from ._common import Command, add_common, setup_logging, weighting_argument
+from ._common import WEIGHTING_HELP, Command, add_common, setup_logging, weighting_argument
 
 
 def add_arguments(parser) -> None:
-    from ..live.session import TASKS
+    from ..live.session import DEFAULT_WEIGHTING, TASKS
 
     add_common(parser, out="outputs/live")
     parser.add_argument("--task", choices=TASKS, default="melody", help="the task (default: melody)")
@@ -34,8 +34,8 @@ def add_arguments(parser) -> None:
                         help="Meshcat's port (default: the first free one from 7000)")
     choice = parser.add_mutually_exclusive_group()
     choice.add_argument("--weighting", "-w", type=weighting_argument, default=None, metavar="W",
-                        help="the weighting to start with: a mechanism (time, gmm, hmm, thmm, hsmm, thsmm) or "
-                             "'w1=A,w2=B' (default: the task's: hsmm, thsmm for the melody, gmm for the railway)")
+                        help=f"the weighting to start with: {WEIGHTING_HELP} (default: the task's own, "
+                             + "; ".join(f"{w} for the {t}" for t, w in DEFAULT_WEIGHTING.items()) + ")")
     choice.add_argument("--time", type=float, default=None, metavar="LAM",
                         help="start with the time-space knob at LAM in [0, 1]")
     parser.add_argument("--model", type=Path, default=None,

@@ -28,6 +28,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--steps", type=int, default=260, help="length of a held reproduction (default: 260)")
     parser.add_argument("--form", choices=("occupancy", "paper"), default="occupancy",
                         help="the HSMM forward variable's form (default: occupancy)")
+    parser.add_argument("--stability", choices=("via_points", "auto", "certified"), default="via_points",
+                        help="Skill.fit's stability formulation (default: via_points, the paper's: each system "
+                             "contracts towards its own point; auto keeps the certified systems unless they "
+                             "reproduce the demonstrations more than 25 %% worse)")
     add_weighting(parser, "the paper's six: " + ", ".join(DEFAULT_WEIGHTINGS))
     parser.add_argument("--grid", type=int, default=6, help="points per axis of the (w1, w2) sweep (default: 6; 0: none)")
     parser.add_argument("--knob", type=int, default=11,
@@ -46,7 +50,7 @@ def run(args) -> int:
     if not (1 <= first <= last < args.steps):
         raise ValueError(f"--hold {first} {last} must satisfy 1 <= FIRST <= LAST < --steps ({args.steps})")
     config = SShapeConfig(shape=args.shape, n_samples=args.samples, n_states=args.states, hold=(first, last),
-                          n_steps_perturbed=args.steps, form=args.form, seed=args.seed)
+                          n_steps_perturbed=args.steps, form=args.form, stability=args.stability, seed=args.seed)
     choices = weightings(args, DEFAULT_WEIGHTINGS)
     args.out.mkdir(parents=True, exist_ok=True)
 
@@ -74,9 +78,10 @@ def run(args) -> int:
         curves = [] if knob is None else [{"label": "time-space knob", "x": knob["time"],
                                            "xlabel": "time = lam (0: GMM, 1: tHSMM)", **knob}]
         outputs["sweep"] = sweep_figure(sweep, args.out / "sweep.png", curves=curves, hold=config.hold)
+    per_state = None
     if skill.n_states == 6:
-        outputs["per_state"] = args.out / "time_space.png"
-        per_state_figure(per_state_example(skill), outputs["per_state"])
+        per_state = per_state_example(skill)
+        outputs["per_state"] = per_state_figure(per_state, args.out / "time_space.png")
     outputs["metrics"] = args.out / "metrics.json"
     outputs["model"] = skill.save(args.out / "s_shape_model.npz", {"shape": config.shape})
     metrics = {
@@ -96,6 +101,15 @@ def run(args) -> int:
         metrics["sweep"] = sweep
     if knob is not None:
         metrics["knob_sweep"] = knob
+    if per_state is not None:         # time_space.png's figures: lag and skip per knob and hold
+        labels = list(dict.fromkeys(label for label, _ in per_state["runs"]))
+        keys = dict(zip(labels, ("gmm", "thsmm", "profile")))
+        runs = {}
+        for (label, hold), run in per_state["runs"].items():
+            runs.setdefault(keys[label], {})[hold] = {
+                "label": label, "hold": list(run["hold"]), "timing_lag": run["timing_lag"],
+                "skipped_fraction": run["skipped_fraction"]}
+        metrics["per_state_knob"] = {"profile": per_state["profile"], "runs": runs}
     write_json(outputs["metrics"], metrics)
     if not args.no_html:
         outputs["html"] = record_point_reproductions(

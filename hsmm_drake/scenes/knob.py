@@ -52,9 +52,9 @@ def per_state_example(skill: Skill, profile=FIRST_HALF_PATH_SECOND_HALF_RHYTHM, 
     return {"profile": list(profile), "runs": runs, "demos": skill.demos}
 
 
-def per_state_figure(example: dict, path) -> None:
+def per_state_figure(example: dict, path) -> list:
     """Two rows (early and late hold) x two panels (the 2-D paths; progress along the path against
-    the iteration, with the hold shaded)."""
+    the iteration, with the hold shaded); written as PNG and PDF, whose paths it returns."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -88,5 +88,6 @@ def per_state_figure(example: dict, path) -> None:
     fig.suptitle(f"A knob that changes along the task: lam = {example['profile']} (first half keeps its path, "
                  "second half its rhythm)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    from ..plots import save_figure
+
+    return save_figure(fig, path)
