@@ -31,6 +31,15 @@ def add_arguments(parser) -> None:
     add_common(parser, out="outputs/reproduce")
 
 
+def reproduction_caption(model: str, labels, holds, demos: bool = False) -> str:
+    """The recording's caption, in words: the model, the panels from left to right, the holds."""
+    text = f"{model}, left to right: " + ", ".join(labels)
+    if holds:
+        steps = ", ".join(f"{a}-{b}" for a, b in holds)
+        text += f"; held at steps {steps} (black: where the first hold began)"
+    return text + ("; grey: the demonstrations" if demos else "; grey: the learned states' centres, in order")
+
+
 def run(args) -> int:
     from ..plots import reproduction_figure
     from ..recording import record_point_reproductions
@@ -65,12 +74,15 @@ def run(args) -> int:
     if not args.no_html:
         D = skill.systems.n_dims
         scale = 0.5 / span                       # the movement about half a metre wide in the viewer
+        # A model file keeps no demonstrations: each panel draws the learned states' centres, in
+        # their order along the movement, as the grey reference.
+        reference = skill.demos or [skill.hsmm.means_]
         outputs["html"] = record_point_reproductions(
-            args.out / "reproduction.html", [], {c.key: runs[c.label][0] for c in choices}, skill.dt,
+            args.out / "reproduction.html", reference, {c.key: runs[c.label][0] for c in choices}, skill.dt,
             markers={c.key: runs[c.label][0][holds[0][0] - 1] for c in choices} if holds and D in (2, 3) else None,
             scale=scale, labels={c.key: c.label.split(" (")[0] for c in choices},
-            caption=f"{args.model.name}: " + ", ".join(c.label for c in choices)
-                    + (f"; held at steps {holds} (black: where the first hold began)" if holds else ""))
+            caption=reproduction_caption(args.model.name, [c.label for c in choices], holds,
+                                         demos=bool(skill.demos)))
     unit = f" {args.units}" if args.units else ""
     say(f"{'weighting':28s} {'end to goal':>12s} {'path length':>12s}")
     for m in metrics.values():
