@@ -483,3 +483,25 @@ def test_the_live_command(planar_skill, meshcat, tmp_path, capsys):
     busy = str(meshcat.port())                                      # a port this test's Meshcat holds
     assert main(["live", "--task", "s-shape", "--model", str(model), "--port", busy, "--duration", "1"]) == 2
     assert f"cannot start Meshcat on port {busy}" in capsys.readouterr().err
+
+
+def test_the_clock_reads_no_delay_without_a_hold():
+    """A reproduction slower than the demonstrations (and an arm that lags its command) is late
+    from the start; that offset is not a hold's, so the clock shows only what a hold adds."""
+    dt = 0.1
+    reference = np.column_stack([np.arange(100) * 1.0, np.zeros(100)])
+    clock = TaskClock(reference, dt, dt, window=20)
+    ctx = clock.CreateDefaultContext()
+    clock.GetInputPort("held").FixValue(ctx, [0.0])
+    sim = Simulator(clock, ctx)
+    out = clock.GetOutputPort("clock")
+    x = 0.0
+    for n in range(40):                                                      # at 80 % of the taught speed
+        clock.GetInputPort("position").FixValue(sim.get_mutable_context(), [x, 0.0])
+        sim.AdvanceTo((n + 0.5) * dt)
+        x += 0.8
+        assert out.Eval(sim.get_context())[2] == pytest.approx(0.0, abs=1e-9)
+    clock.GetInputPort("held").FixValue(sim.get_mutable_context(), [1.0])   # held 1 s where it is
+    for n in range(40, 50):
+        sim.AdvanceTo((n + 0.5) * dt)
+    assert out.Eval(sim.get_context())[2] == pytest.approx(1.0, abs=0.11)

@@ -298,11 +298,13 @@ class TaskClock(LeafSystem):
     Every ``period`` it finds the hand's progress along the reference path (the demonstrations'
     mean, sampled every ``dt``): the nearest sample of the path within ``window`` samples ahead of
     the last progress (it never goes back, and a path that comes near itself later does not
-    capture it). The output ``clock`` (3) is [elapsed time t, time held, delay], the delay being
-    t minus the time at which the demonstrations reached the same progress: about zero for a
-    reproduction that keeps the taught timing, and growing while the hand is held unless the
-    weighting catches up. Once the progress reaches the end of the path the delay stays what it
-    was on arrival.
+    capture it). The output ``clock`` (3) is [elapsed time t, time held, delay]. The delay is
+    what the hand's hold has cost: t minus the time at which the demonstrations reached the same
+    progress, less that same lateness just before the hand first held the arm in this episode.
+    So it reads 0 until someone holds the arm (a reproduction never keeps the demonstrations'
+    timing exactly, and the arm lags its command: that offset is not a hold's doing), grows while
+    the hand is held and falls again as far as the weighting catches up. Once the progress
+    reaches the end of the path the delay stays what it was on arrival.
 
     Input ports: ``position`` (D), ``held`` (1).
     """
@@ -318,23 +320,27 @@ class TaskClock(LeafSystem):
         self.window = _validate.integer("window", window, low=1)
         self._position = self.DeclareVectorInputPort("position", reference.shape[1])
         self._held_in = self.DeclareVectorInputPort("held", 1)
-        self._state = self.DeclareDiscreteState(np.zeros(3))           # [progress index, held time, delay]
+        # [progress index, held time, lateness, lateness before the first hold, held yet (0/1)]
+        self._state = self.DeclareDiscreteState(np.zeros(5))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareVectorOutputPort("clock", 3, self._calc_clock,
                                      prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
 
     def _update(self, context, discrete_state):
-        index, held, delay = context.get_discrete_state(self._state).get_value()
+        index, held, late, baseline, started = context.get_discrete_state(self._state).get_value()
         i, last = int(index), len(self._reference) - 1
         if i < last:
             segment = self._reference[i:i + self.window + 1]
             i += int(np.argmin(np.sum((segment - self._position.Eval(context)) ** 2, axis=1)))
-            delay = context.get_time() - i * self.dt
+            late = context.get_time() - i * self.dt
         if self._held_in.Eval(context)[0] > 0.5:
             held += self.period
-        discrete_state.set_value(self._state, [float(i), held, delay])
+            started = 1.0                     # the baseline stays the lateness before this hold
+        elif not started:
+            baseline = late
+        discrete_state.set_value(self._state, [float(i), held, late, baseline, started])
         return EventStatus.Succeeded()
 
     def _calc_clock(self, context, output):
-        _, held, delay = context.get_discrete_state(self._state).get_value()
-        output.SetFromVector([context.get_time(), held, delay])
+        _, held, late, baseline, _ = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector([context.get_time(), held, late - baseline])

@@ -6,7 +6,7 @@ figures (:func:`hsmm_drake.plots.state_colours`), and the frame of the weight ba
 
 Live (:class:`LiveView`, a periodic publish): the reproduced path trailing the hand, one bar per
 state whose height is h_i, the grab point while the hand is held and an arrow while it is
-pushed, a text line (mechanism, elapsed time, time held, delay behind the demonstrations),
+pushed, a text line (mechanism, elapsed time, time held, the delay the hold has cost),
 the buttons lighting up while pressed (melody) with their note played where the machine has
 sound (:class:`NotePlayer`), and a red marker where the train derailed (railway).
 
@@ -381,7 +381,7 @@ class LiveView(LeafSystem):
 
     def text_line(self, label: str, lam: float, elapsed: float, held: float, delay: float,
                   derailed: bool = False) -> str:
-        """The text line: mechanism, elapsed time, time held, delay behind the demonstrations."""
+        """The text line: mechanism, elapsed time, time held, the delay the hold has cost."""
         name = f"{label} lam={lam:.2f}" if label == "knob" else label
         line = f"{name}   t {elapsed:5.1f} s   held {held:4.1f} s   delay {delay:+5.1f} s"
         return line + ("   DERAILED" if derailed else "")
