@@ -237,7 +237,7 @@ def inline(text: str) -> list[nodes.Node]:
 
 
 def table(headers, rows, widths=None, classes=("wide",)) -> nodes.table:
-    t = nodes.table(classes=list(classes))
+    t = nodes.table(classes=list(classes) + (["colwidths-given"] if widths else []))
     group = nodes.tgroup(cols=len(headers))
     t += group
     for w in widths or [1] * len(headers):
@@ -334,13 +334,16 @@ def show_default(value) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(show_default(v) for v in value) + "]"
     if type(value).__module__.startswith("pydrake"):
-        return f"Drake default ({type(value).__name__})"
+        fields = getattr(type(value), "__fields__", ())
+        changed = [f"{f.name}: {show_default(getattr(value, f.name))}" for f in fields
+                   if getattr(value, f.name) != getattr(type(value)(), f.name)]
+        return "{" + ", ".join(changed) + "}" if fields else f"Drake's default {type(value).__name__}"
     return repr(value)
 
 
 def show_type(cls, f: dataclasses.Field) -> str:
-    t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-    return t.replace("typing.", "")
+    t = f.type if isinstance(f.type, str) or hasattr(f.type, "__args__") else getattr(f.type, "__name__", str(f.type))
+    return re.sub(r"\b(?:[a-z_]+\.)+(?=[A-Za-z_]+)", "", str(t))          # typing.Union, pydrake....X -> X
 
 
 def dataclass_rows(cls, exclude=()):
@@ -378,7 +381,7 @@ class DataclassKeys(Directive):
                         location=(self.state.document.settings.env.docname, self.lineno))
         return [table(["key", "type", "default", "meaning"],
                       [[[nodes.literal(k, k)], [nodes.Text(t)], [nodes.literal(d, d)], inline(m)]
-                       for k, t, d, m in rows], widths=[18, 14, 18, 50])]
+                       for k, t, d, m in rows], widths=[18, 14, 18, 50], classes=("wide", "keys"))]
 
 
 class WeightingOptions(Directive):
@@ -416,7 +419,7 @@ class PerturbationKeys(Directive):
             if rows:
                 section += table(["key", "type", "default", "meaning"],
                                  [[[nodes.literal(k, k)], [nodes.Text(t)], [nodes.literal(d, d)], inline(m)]
-                                  for k, t, d, m in rows], widths=[18, 14, 18, 50])
+                                  for k, t, d, m in rows], widths=[18, 14, 18, 50], classes=("wide", "keys"))
             out.append(section)
         return out
 
@@ -473,7 +476,7 @@ class CliReference(Directive):
                 section += nodes.literal_block(text, text, classes=["description"])
             rows = option_rows(p)
             section += table(["argument", "meaning"], [[[nodes.literal(k, k)], inline(m)] for k, m in rows],
-                             widths=[25, 75])
+                             widths=[25, 75], classes=("wide", "options"))
             if p.epilog:
                 section += nodes.literal_block(p.epilog, p.epilog)
             out.append(section)
@@ -486,8 +489,9 @@ def load_sources() -> dict:
 
 
 def measured_value(spec: str):
-    """``source:path.to.key[:format]`` -> (text, source)."""
-    parts = spec.split(":")
+    """``source:path.to.key[:format]`` -> (text, source). The format is Python's (``.2f``), or
+    ``len`` / ``join`` for lists, or ``mm`` before it to show metres in millimetres (``mm.1f``)."""
+    parts = spec.split(":", 2)
     if len(parts) not in (2, 3):
         raise ValueError(f"{spec!r}: expected source:path[:format]")
     source, path = parts[0], parts[1]
@@ -498,12 +502,25 @@ def measured_value(spec: str):
     data = json.loads((DATA / sources[source]["file"]).read_text())
     value = data
     for key in path.split("."):
-        if isinstance(value, list):
+        select = re.fullmatch(r"(\w+)\[(\w+)=([\w-]+)\]", key)      # shapes[shape=Sshape]
+        if select:
+            name, field, wanted = select.groups()
+            items = value.get(name, []) if isinstance(value, dict) else []
+            value = next((x for x in items if isinstance(x, dict) and str(x.get(field)) == wanted), None)
+            if value is None:
+                raise ValueError(f"{spec!r}: no item of {name!r} with {field} = {wanted}")
+        elif isinstance(value, list):
             value = value[int(key)]
         elif isinstance(value, dict) and key in value:
             value = value[key]
         else:
             raise ValueError(f"{spec!r}: no key {key!r} in {sources[source]['file']}")
+    if fmt == "len":
+        return str(len(value)), source
+    if fmt == "join":
+        return ", ".join(map(str, value)) or "none", source
+    if fmt.startswith("mm") and isinstance(value, (int, float)):      # metres shown in millimetres
+        value, fmt = 1000.0 * value, fmt[2:] or "g"
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         if fmt.endswith("%"):
             return format(value, fmt), source
@@ -531,7 +548,66 @@ class MeasuredSources(Directive):
         return [table(["source", "file (docs/data/)", "written by", "note"], rows, widths=[12, 22, 40, 26])]
 
 
+class SystemPorts(Directive):
+    """``.. system-ports:: module:expression``: a port diagram of the Drake system the expression
+    builds (evaluated in the module's namespace), drawn from its actual ports, like the system
+    blocks of Drake's documentation."""
+
+    required_arguments = 1
+    final_argument_whitespace = True
+
+    def run(self):
+        module, _, expression = self.arguments[0].partition(":")
+        system = eval(expression, vars(importlib.import_module(module)))   # noqa: S307 (our own docs)
+        inputs = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
+        outputs = [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
+        sizes_in = [_port_size(system.get_input_port(i)) for i in range(system.num_input_ports())]
+        sizes_out = [_port_size(system.get_output_port(i)) for i in range(system.num_output_ports())]
+        rows = max(len(inputs), len(outputs), 1)
+        cell = 'style="padding:2px 8px;font-family:monospace;font-size:0.85em;{}"'
+        html = ['<table class="system-ports" style="border-collapse:collapse;margin:1em auto">']
+        for r in range(rows):
+            html.append("<tr>")
+            html.append(f'<td {cell.format("text-align:right")}>' +
+                        (f"{inputs[r]}{sizes_in[r]} &rarr;" if r < len(inputs) else "") + "</td>")
+            if r == 0:
+                html.append(f'<td rowspan="{rows}" style="border:2px solid currentColor;padding:1em 2em;'
+                            f'text-align:center;font-weight:bold">{system.get_name() or type(system).__name__}</td>')
+            html.append(f'<td {cell.format("text-align:left")}>' +
+                        (f"&rarr; {outputs[r]}{sizes_out[r]}" if r < len(outputs) else "") + "</td>")
+            html.append("</tr>")
+        html.append("</table>")
+        return [nodes.raw("", "\n".join(html), format="html")]
+
+
+def _port_size(port) -> str:
+    from pydrake.systems.framework import PortDataType
+
+    return f" ({port.size()})" if port.get_data_type() == PortDataType.kVectorValued else ""
+
+
+README_EXAMPLE_SECTION = "## Use it on your own demonstrations"
+
+
+def readme_example() -> str:
+    """The README's short example: the first Python block of its section (tests/test_readme.py
+    runs the same block)."""
+    text = (HERE.parent / "README.md").read_text()
+    section = text[text.index(README_EXAMPLE_SECTION):]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+class ReadmeExample(Directive):
+    def run(self):
+        code = readme_example()
+        block = nodes.literal_block(code, code, language="python")
+        self.state.document.settings.env.note_dependency(str(HERE.parent / "README.md"))
+        return [block]
+
+
 def setup(app):
+    app.add_directive("readme-example", ReadmeExample)
+    app.add_directive("system-ports", SystemPorts)
     app.connect("builder-inited", write_api_pages)
     app.connect("autodoc-process-docstring", process_docstring)
     app.connect("missing-reference", resolve_reexport)
