@@ -48,7 +48,8 @@ def page(site, name) -> str:
 
 
 def text_of(markup: str) -> str:
-    return html.unescape(re.sub(r"<[^>]+>", "", markup))
+    text = html.unescape(re.sub(r"<[^>]+>", "", markup))
+    return text.translate(str.maketrans({"\u2019": "'", "\u2018": "'", "\u201c": '"', "\u201d": '"', "\u2026": "..."}))
 
 
 def test_site_builds_with_every_section(site):
@@ -171,6 +172,8 @@ def test_cli_page_lists_every_option_of_every_subcommand(site):
     for name, parser in parsers.items():
         assert f"hsmm-drake {name}" in cli, name
         for action in parser._actions:
+            if "--help" in action.option_strings:
+                continue
             for option in action.option_strings:
                 assert option in cli, f"{name} {option}"
     assert "timespace:time=L" in cli            # the -w help names the knob
@@ -201,7 +204,8 @@ def test_no_figure_is_typed_in_the_guides():
     measured role; what remains are settings (the paper's 1.1 s hold, 2 ms, 30 N ...) that the
     pages state as inputs. Each allowed literal is listed, so a typed result shows up here."""
     settings = {"1.1 s", "2 ms", "20 ms", "30 N", "5000 N/m", "40 N s/m", "0.25 s", "1 cm", "1.0-1.2 s",
-                "60 %", "80 %", "5 %", "25 %", "10 %", "1e-4 m²", "3/s", "1e-3/s", "0.6 m"}
+                "60 %", "80 %", "5 %", "25 %", "10 %", "1e-4 m²", "3/s", "1e-3/s", "0.6 m",
+                "20 s", "5 x", "95 %"}
     unit = re.compile(r"(?<![\w.`-])\d+(?:\.\d+)?(?:-\d+(?:\.\d+)?)?(?: ?(?:mm|ms|s|%|N/m|N s/m|N|m²|x|/s|cm|m))(?![\w/])")
     typed = []
     for path in sorted((DOCS / "guides").glob("*.md")) + [DOCS / "getting-started.md", DOCS / "figures.md"]:

@@ -66,7 +66,7 @@ class RailwayConfig(TaskConfig):
     grasp_stiffness: float = 150.0   # N/m: a soft grip (22 mm of lateral stretch derails)
     grasp_damping: float = 3.0       # N s/m
     speed: float = 0.14              # the teacher's speed along the plain track (m/s)
-    bridge_speed: float = 0.08       # ... and over the bridge, ramps and deck (m/s)
+    bridge_speed: float = 0.08       # the teacher's speed over the bridge, its ramps and deck (m/s)
     ramp_in: float = 0.04            # arc length (m) over which the teacher speeds up / slows down
     via_spacing: float = 0.03        # arc length (m) between the teacher's via points
     position_noise: float = 0.002    # per via point, between demonstrations
