@@ -1,4 +1,5 @@
-"""The installed package is self-contained: the wheel carries the robot models, and a WAM
+"""The installed package is self-contained: the wheel carries the robot models (the top-level
+``models/`` folder, mapped into the package as ``hsmm_drake.models.data``), and a WAM
 station builds and runs from a folder outside the repository, in a fresh virtual environment
 whose hsmm_drake is the wheel's (not the editable install of the repository)."""
 
@@ -22,7 +23,7 @@ SCRIPT = textwrap.dedent("""
 
     here = Path(hsmm_drake.__file__).resolve()
     assert Path(sys.prefix).resolve() in here.parents, f"not the wheel's hsmm_drake: {here}"
-    assert models_dir().resolve().parent == here.parent, models_dir()
+    assert here.parent in models_dir().resolve().parents, models_dir()      # inside the installed package
     station = make_wam_station(WamScenario())
     context = station.CreateDefaultContext()
     station.GetInputPort("velocity_command").FixValue(context, np.zeros(3))
@@ -35,9 +36,9 @@ SCRIPT = textwrap.dedent("""
 
 def test_wheel_installs_and_runs_a_wam_scene_outside_the_repository(tmp_path):
     source = tmp_path / "source"                     # build from a copy: no build/ left in the repository
-    shutil.copytree(ROOT / "hsmm_drake", source / "hsmm_drake",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    for name in ("pyproject.toml", "README.md", "LICENSE"):
+    for folder in ("hsmm_drake", "models"):       # models/ is mapped into the package (setup.py)
+        shutil.copytree(ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE"):
         shutil.copy(ROOT / name, source / name)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
@@ -58,3 +59,13 @@ def test_wheel_installs_and_runs_a_wam_scene_outside_the_repository(tmp_path):
     cli = subprocess.run([str(venv / "bin" / "hsmm-drake"), "--help"], capture_output=True, text=True, env=env,
                          cwd=elsewhere)
     assert cli.returncode == 0 and "s-shape" in cli.stdout, cli.stderr
+
+
+def test_models_are_found_in_a_bare_checkout_and_at_the_top_level():
+    """The design's layout: the models at the top level; a checkout used through PYTHONPATH (no
+    install) finds them there, and the package folder holds only the code that finds them."""
+    from hsmm_drake import models
+
+    assert (ROOT / "models" / "package.xml").is_file()
+    assert not (ROOT / "hsmm_drake" / "models" / "package.xml").exists()
+    assert (models.models_dir() / "package.xml").read_bytes() == (ROOT / "models" / "package.xml").read_bytes()

@@ -1,15 +1,16 @@
 """The hsmm_drake robot and scene models, a parser that finds them, frame lookup.
 
-The model files (URDF, SDF, scene directives) are package data of this subpackage
-(``hsmm_drake/models/``), beside its ``package.xml`` (package name ``hsmm_drake``), and are
-referred to by URLs such as ``package://hsmm_drake/wam7/wam7.urdf``.
+The model files (URDF, SDF, scene directives) live in the repository's top-level ``models/``
+folder, beside their ``package.xml`` (package name ``hsmm_drake``), and are referred to by URLs
+such as ``package://hsmm_drake/wam7/wam7.urdf``. The build maps that folder into the package
+as the data package ``hsmm_drake.models.data`` (setuptools ``package-dir``, ``setup.py``), so a
+wheel carries them in ``hsmm_drake/models/data/`` and an editable install points there.
 
-Locating the folder: :func:`models_dir` asks ``importlib.resources`` for this subpackage's
-files, so the models are found the same way whether hsmm_drake is installed editable
-(``pip install -e .``) or from a wheel. The models live under the package rather than in a
-top-level folder mapped in at build time: one copy, found by the import system itself, with
-no build-time remapping for an editable install to get wrong. Set the environment variable
-``HSMM_DRAKE_MODELS`` to a folder holding the same ``package.xml`` to use another copy.
+Locating the folder (:func:`models_dir`): ``importlib.resources`` finds ``hsmm_drake.models.data``
+the same way in a wheel and in an editable install; a source checkout used without installing
+(``PYTHONPATH=<checkout>``) has no such package, and the checkout's own ``models/`` is used. Set
+the environment variable ``HSMM_DRAKE_MODELS`` to a folder holding the same ``package.xml`` to
+use another copy.
 """
 
 from __future__ import annotations
@@ -37,6 +38,17 @@ WAM_ON_TABLE_URL = f"package://{PACKAGE_NAME}/scenes/wam_on_table.dmd.yaml"
 """Scene directives: table, WAM on its mount, pusher on the flange."""
 
 ENV_VAR = "HSMM_DRAKE_MODELS"
+DATA_PACKAGE = f"{__name__}.data"
+"""The package the build maps the top-level ``models/`` folder to."""
+
+
+def _installed_folder() -> Path | None:
+    """The mapped data package's folder, or None when hsmm_drake runs from a bare checkout."""
+    try:
+        folder = Path(str(resources.files(DATA_PACKAGE)))
+    except (ModuleNotFoundError, TypeError):
+        return None
+    return folder if (folder / "package.xml").is_file() else None
 
 
 def models_dir() -> Path:
@@ -46,7 +58,10 @@ def models_dir() -> Path:
         FileNotFoundError: if the folder (or its ``package.xml``) does not exist.
     """
     override = os.environ.get(ENV_VAR)
-    folder = Path(override) if override else Path(str(resources.files(__name__)))
+    if override:
+        folder = Path(override)
+    else:                                # installed (wheel, editable), else the checkout's models/
+        folder = _installed_folder() or Path(__file__).resolve().parents[2] / "models"
     if not (folder / "package.xml").is_file():
         raise FileNotFoundError(
             f"hsmm_drake models not found: {folder / 'package.xml'} does not exist "

@@ -6,7 +6,7 @@ when the arm cuts a corner the train leaves the rails. This module holds the tra
 profile along one straight piece) and evaluates its centreline in Python (:class:`RailwayTrack`);
 :mod:`hsmm_drake.railway.urdf` writes the Drake URDF of the track and train from the same
 spec, so the monitor and the experiments measure deviations against exactly the curve the
-simulated train runs on. ``hsmm_drake/models/railway/track.urdf`` is generated from
+simulated train runs on. ``models/railway/track.urdf`` is generated from
 :data:`DEFAULT_TRACK`; regenerate it with ``python -m hsmm_drake.railway``. Placing the track
 in the WAM scene (its directives) is :mod:`hsmm_drake.scenes.railway_task`'s.
 
@@ -45,7 +45,7 @@ heading, z up; the centreline runs on the rail tops, ``rail_height`` = 10 mm abo
 A U-shaped open layout (total 0.951 m): 0.06 m straight, a 90 deg left curve of radius 0.15 m,
 a 0.36 m straight carrying the bridge (0.13 m ramp up, 0.06 m deck 35 mm high, 0.13 m ramp
 down, grade 15.1 deg), a second 90 deg left curve of radius 0.15 m and a 0.06 m straight.
-``hsmm_drake/models/scenes/railway.dmd.yaml`` welds T to the table at (-0.03, -0.33, 0.75) (world, no
+``models/scenes/railway.dmd.yaml`` welds T to the table at (-0.03, -0.33, 0.75) (world, no
 rotation): the layout spans x in [-0.03, 0.18], y in [-0.33, 0.33], the bridge crosses y = 0 at
 x = 0.18 and the coupling point the hand holds runs at z = 0.81 ... 0.845 m.
 """

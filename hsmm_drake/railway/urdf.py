@@ -1,6 +1,6 @@
 """The URDF of the model railway (track and train), written from a :class:`TrackSpec`.
 
-``hsmm_drake/models/railway/track.urdf`` is :func:`track_urdf` of :data:`DEFAULT_TRACK`;
+``models/railway/track.urdf`` is :func:`track_urdf` of :data:`DEFAULT_TRACK`;
 regenerate it with ``python -m hsmm_drake.railway [PATH]``. The physical model (two joints in
 series, the bridge as contact surfaces) is described in :mod:`hsmm_drake.railway.geometry`.
 """

@@ -32,13 +32,13 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from hsmm_drake.systems._context import own_context
 
 BUTTON_MODELS = ("button_white", "button_red", "button_blue")
-"""Model instance names of the melody buttons (hsmm_drake/models/scenes/melody_buttons.dmd.yaml)."""
+"""Model instance names of the melody buttons (models/scenes/melody_buttons.dmd.yaml)."""
 
 BUTTON_JOINTS = tuple(f"{model}::press" for model in BUTTON_MODELS)
 """Scoped names of their prismatic joints."""
 
 DEFAULT_PRESS_DEPTH = 0.010
-"""m; half of the 0.02 m travel of hsmm_drake/models/buttons/button_*.sdf, reached with 1.0 N on the cap."""
+"""m; half of the 0.02 m travel of models/buttons/button_*.sdf, reached with 1.0 N on the cap."""
 
 DEFAULT_RELEASE_DEPTH = 0.005
 """m; the cap is released once it has come back above 5 mm (0.5 N on it)."""
