@@ -6,6 +6,7 @@ formats' key tables and the command-line reference are generated at build time f
 each written by a named command (``data/README.md``).
 """
 
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -29,6 +30,13 @@ extensions = [
     "sphinx.ext.mathjax",
     "hsmm_docs",
 ]
+# MathJax served from the built site itself (the docs extra installs it), so the equations render
+# offline too; without it the pages fall back to MathJax's CDN.
+try:
+    importlib.import_module("sphinx-mathjax-offline")
+    extensions.append("sphinx-mathjax-offline")
+except ImportError:
+    pass
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 exclude_patterns = ["_build", "data/README.md", "Thumbs.db", ".DS_Store"]
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
@@ -56,4 +64,3 @@ html_theme = "furo"
 html_title = f"hsmm_drake {release}"
 html_static_path = ["_static"]
 html_css_files = ["hsmm.css"]
-# MathJax from the theme's default CDN only renders when online; the pages stay readable offline.
