@@ -45,7 +45,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--order", type=int, choices=(1, 2), default=1,
                         help="1: the state is the position; 2: position and velocity (default: 1)")
     parser.add_argument("--stability", choices=("auto", "certified", "via_points"), default="auto",
-                        help="how the linear systems are made to arrive (default: auto; see the README)")
+                        help="how the linear systems are made to arrive (default: auto; see the stability guide of the docs)")
     parser.add_argument("--eps", type=float, default=None, help="contraction margin (1/s) of every system "
                                                                 "(default: 0.4 / mean demonstration duration)")
     parser.add_argument("--attractors", choices=("free", "segment_ends"), default="free",

@@ -66,7 +66,7 @@ class RailwayConfig(TaskConfig):
     grasp_stiffness: float = 150.0   # N/m: a soft grip (22 mm of lateral stretch derails)
     grasp_damping: float = 3.0       # N s/m
     speed: float = 0.14              # the teacher's speed along the plain track (m/s)
-    bridge_speed: float = 0.08       # ... and over the bridge, ramps and deck (m/s)
+    bridge_speed: float = 0.08       # the teacher's speed over the bridge, its ramps and deck (m/s)
     ramp_in: float = 0.04            # arc length (m) over which the teacher speeds up / slows down
     via_spacing: float = 0.03        # arc length (m) between the teacher's via points
     position_noise: float = 0.002    # per via point, between demonstrations
@@ -240,15 +240,15 @@ class RailwayTask(RobotTask):
     from the coupling path (GMM / tHSMM) and when the car passes s = 0.6 m (demonstrations:
     6.0-6.1 s):
 
-    ==================  ===========  =============
-    eps, attractors     deviation    t(s = 0.6 m)
-    ==================  ===========  =============
-    1e-3, free          4.5 / 5.5 mm 6.2 / 6.1 s
-    0.3, free           5 / 6 mm     6.2 / 6.0 s
-    1, free             6 / 8 mm     6.5 / 5.8 s
-    1, segment ends     4 / 7 mm     8.9 / 6.0 s
-    3, segment ends     12 / 9 mm    3.5 / 5.3 s
-    ==================  ===========  =============
+    ==================  =============  =============
+    eps, attractors     deviation      t(s = 0.6 m)
+    ==================  =============  =============
+    1e-3, free          4.5 / 5.5 mm   6.2 / 6.1 s
+    0.3, free           5 / 6 mm       6.2 / 6.0 s
+    1, free             6 / 8 mm       6.5 / 5.8 s
+    1, segment ends     4 / 7 mm       8.9 / 6.0 s
+    3, segment ends     12 / 9 mm      3.5 / 5.3 s
+    ==================  =============  =============
 
     The melody's choice (eps = 3 towards the segment ends, a margin that lets a time-driven
     weighting catch up) makes the GMM rush the train through the curves at 1.7x the taught
