@@ -125,9 +125,9 @@ class Skill:
     # -- learning -------------------------------------------------------------------------------
     @classmethod
     @_single_threaded_blas
-    def fit(cls, demos, dt: float, n_states: int | str = 6, *, stability: str = "auto", eps: float | None = None,
+    def fit(cls, demos, dt: float, n_states: int | str = "auto", *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
-            form: str = DEFAULT_HSMM_FORM, order: int = 1, velocity_spread: float = 3.0,
+            form: str = DEFAULT_HSMM_FORM, order: int = 2, velocity_spread: float = 3.0,
             time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
             candidates=None) -> "Skill":

@@ -37,7 +37,7 @@ def test_time_space_figure_is_written_as_png_and_pdf(tmp_path):
 
     t = np.linspace(0.0, 1.0, 80)
     demos = [np.column_stack([np.cos(np.pi * t), np.sin(np.pi * t)]) * 10 + 0.05 * i for i in range(3)]
-    skill = Skill.fit(demos, 0.01, n_states=6, stability="via_points")
+    skill = Skill.fit(demos, 0.01, n_states=6, stability="via_points", order=1)
     written = per_state_figure(per_state_example(skill), tmp_path / "time_space.png")
     assert [p.name for p in written] == ["time_space.png", "time_space.pdf"]
     assert all(p.stat().st_size > 1000 for p in written)

@@ -52,7 +52,7 @@ def _arcs(n=3, T=100, seed=0):
 def planar_skill():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return Skill.fit(_arcs(), 0.02, 4, stability="via_points")
+        return Skill.fit(_arcs(), 0.02, 4, stability="via_points", order=1)
 
 
 # ---- the control panel ----------------------------------------------------------------------------
@@ -227,7 +227,7 @@ def test_the_knob_keeps_its_clock_when_lam_moves(planar_skill):
 
 
 def test_the_weighter_refuses_mixed_models(planar_skill):
-    other = Skill.fit(_arcs(seed=1), 0.02, 3, stability="via_points")
+    other = Skill.fit(_arcs(seed=1), 0.02, 3, stability="via_points", order=1)
     with pytest.raises(ValueError, match="disagree"):
         SwitchableWeighter([planar_skill.weighting("gmm"), other.weighting("gmm")], 0.02)
     with pytest.raises(TypeError, match="not a Weighting"):
@@ -408,7 +408,7 @@ def _line_skill(start, direction, seconds=2.0, dt=0.02, via=None):
     demos = [path + off for off in ([0, 0, 0], [0, 0.002, 0], [0.002, 0, 0])]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return Skill.fit(demos, dt, 3, stability="via_points")
+        return Skill.fit(demos, dt, 3, stability="via_points", order=1)
 
 
 def test_a_robot_session_holds_the_hand_within_a_centimetre(meshcat):

@@ -21,7 +21,7 @@ def skill():
     demos, dt = load_lasa("Sshape", 100)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return Skill.fit(demos, dt, n_states=4, stability="via_points")
+        return Skill.fit(demos, dt, n_states=4, stability="via_points", order=1)
 
 
 @pytest.mark.parametrize("name, options", [("gmm", {}), ("thsmm", {}), ("hsmm", {}), ("time", {}),

@@ -25,6 +25,7 @@ def _fit(shape, stability, **kwargs):
     demos, dt = load_lasa(shape, 200)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)       # EM at its iteration cap
+        kwargs = {"n_states": 6, "order": 1, **kwargs}    # the first-order formulations
         return Skill.fit(demos, dt, stability=stability, **kwargs)
 
 
@@ -191,7 +192,7 @@ def test_fit_accepts_demonstrations_of_any_lengths_and_auto_reports_its_choice()
     uneven = [demos[0], demos[1][::2], demos[2][:150], np.repeat(demos[3], 2, axis=0)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        skill = Skill.fit(uneven, dt)
+        skill = Skill.fit(uneven, dt, 6)
     report = skill.fit_report
     assert report["chosen"] == skill.stability in ("certified", "via_points")
     assert set(report["training_rmse"]) == {"certified", "via_points"}

@@ -27,7 +27,7 @@ def sshape():
     demos, dt = load_lasa("Sshape", 200)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return Skill.fit(demos, dt, stability="via_points")
+        return Skill.fit(demos, dt, 6, stability="via_points", order=1)
 
 
 def _path_skill(seed, n_demos=3, T=120, K=5):
@@ -44,7 +44,7 @@ def _path_skill(seed, n_demos=3, T=120, K=5):
         demos.append(d + (1 - t)[:, None] * rng.normal(size=2) - d[-1] + base[-1])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return Skill.fit(demos, 0.02, n_states=K)
+        return Skill.fit(demos, 0.02, n_states=K, order=1)
 
 
 def _held_demo(skill, lam, first, length, n, rng, start=None):

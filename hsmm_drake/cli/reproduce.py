@@ -53,7 +53,8 @@ def run(args) -> int:
     x0 = None if args.x0 is None else np.asarray(args.x0, float)
     choices = weightings(args, ("thsmm",))
     args.out.mkdir(parents=True, exist_ok=True)
-    span = float(np.linalg.norm(np.ptp(np.vstack([skill.hsmm.means_, skill.start]), axis=0))) or 1.0
+    centres = skill.hsmm.means_[:, :skill.n_positions]         # a second-order state's position part
+    span = float(np.linalg.norm(np.ptp(np.vstack([centres, skill.start]), axis=0))) or 1.0
     runs, metrics = {}, {}
     for choice in choices:
         X, H = skill.rollout(choice.make(skill), x0, n_steps, hold=holds)
@@ -76,7 +77,7 @@ def run(args) -> int:
         scale = 0.5 / span                       # the movement about half a metre wide in the viewer
         # A model file keeps no demonstrations: each panel draws the learned states' centres, in
         # their order along the movement, as the grey reference.
-        reference = skill.demos or [skill.hsmm.means_]
+        reference = skill.demos or [centres]
         outputs["html"] = record_point_reproductions(
             args.out / "reproduction.html", reference, {c.key: runs[c.label][0] for c in choices}, skill.dt,
             markers={c.key: runs[c.label][0][holds[0][0] - 1] for c in choices} if holds and D in (2, 3) else None,

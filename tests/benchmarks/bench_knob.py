@@ -71,7 +71,7 @@ def evaluate(args) -> dict:
     else:
         demos, dt = load_lasa(shape, T_NORMAL)
         from hsmm_drake.skill import Skill
-        skill = Skill.fit(demos, dt)
+        skill = Skill.fit(demos, dt, 6, order=1)
         cases = [(x[0], x) for x in demos]
     knob, hsmm = curves(skill, cases)
     skip, lag, rmse = knob.T
