@@ -56,9 +56,16 @@ def models_dir() -> Path:
 
 
 def add_package(package_map: PackageMap) -> PackageMap:
-    """Registers the ``hsmm_drake`` package in ``package_map`` (idempotent) and returns it."""
+    """Registers the ``hsmm_drake`` package in ``package_map`` (idempotent) and returns it; also
+    ``example-robot-data`` (the other arms' meshes) when that wheel is installed."""
     if not package_map.Contains(PACKAGE_NAME):
         package_map.AddPackageXml(str(models_dir() / "package.xml"))
+    from ..station.arms import EXAMPLE_ROBOT_DATA, example_robot_data_dir
+
+    if not package_map.Contains(EXAMPLE_ROBOT_DATA):
+        folder = example_robot_data_dir()
+        if folder is not None:
+            package_map.Add(EXAMPLE_ROBOT_DATA, str(folder))
     return package_map
 
 

@@ -44,6 +44,7 @@ class MelodyConfig(TaskConfig):
     position_noise: float = 0.004
     timing_noise: float = 0.04
     hold_after_white: float = 0.3    # the default hold begins this long after the arm leaves white
+    start_height: float = 0.15       # an arm other than the WAM starts this far above the first via point
 
     @property
     def task_duration(self) -> float:
@@ -109,11 +110,23 @@ class MelodyTask(RobotTask):
     recording_note: ClassVar[str] = "the buttons, left to right: white, red, blue (the melody's order)"
 
     def scenario(self, perturbations=()) -> WamScenario:
-        """The WAM on its table behind the three buttons; the camera looks along the row of
-        buttons from the front, so the three stand apart."""
+        """The arm on its table behind the three buttons; the camera looks along the row of
+        buttons from the front, so the three stand apart. The WAM stands on its mount in its
+        ready pose; any other arm stands where it reaches every via point of the teacher's path
+        (:func:`~hsmm_drake.station.place_arm`) and starts with the tip ``start_height`` above
+        the first (:func:`~hsmm_drake.station.start_posture`)."""
+        arm = {}
+        if self.config.robot != "wam":
+            from ..station import place_arm, start_posture
+
+            points = np.asarray(self.teacher_path().via_points, float)
+            mount = place_arm(self.config.robot, points)
+            start = points[0] + [0.0, 0.0, self.config.start_height]
+            arm = dict(robot=self.config.robot, arm_mount=mount,
+                       initial_positions=start_posture(self.config.robot, mount, start))
         return WamScenario(directives=[ModelDirective(add_directives=AddDirectives(file=MELODY_DIRECTIVES))],
                            perturbations=list(perturbations),
-                           camera_position=[1.0, -0.42, 1.32], camera_target=[0.0, 0.0, 0.88])
+                           camera_position=[1.0, -0.42, 1.32], camera_target=[0.0, 0.0, 0.88], **arm)
 
     def teacher_path(self) -> TeacherPath:
         c = self.config

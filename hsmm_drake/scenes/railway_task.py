@@ -182,13 +182,28 @@ def start_positions(s: float = 0.0) -> tuple[float, ...]:
     return tuple(float(x) for x in plant.GetPositions(context, plant.GetModelInstanceByName("wam")))
 
 
+def arm_placement(robot: str) -> dict:
+    """For an arm other than the WAM: where it stands (it reaches the coupling path at 20 points
+    along the track, :func:`~hsmm_drake.station.place_arm`) and its start posture
+    (the tip on the coupling at s = 0, pointing down). WamScenario fields."""
+    from ..station import place_arm, start_posture
+
+    railway = track()
+    points = np.array([railway.coupling_point(s) for s in np.linspace(0.0, railway.length, 20)])
+    mount = place_arm(robot, points)
+    return dict(robot=robot, arm_mount=mount, initial_positions=start_posture(robot, mount, points[0]))
+
+
 def railway_scenario(config: RailwayConfig | None = None, perturbations=(),
                      control_period: float = 0.002) -> WamScenario:
     """The WAM on its table, the railway in front of it, the tip on the coupling at s = 0 and
     holding it (the grasp); the camera looks down on the track from the front.
     ``control_period`` (s) is also the plant's step; the paper's control loop is 2 ms."""
     config = config or RailwayConfig()
-    return WamScenario(directives=railway_directives(), initial_positions=list(start_positions()),
+    arm = dict(initial_positions=list(start_positions()))
+    if config.robot != "wam":
+        arm = arm_placement(config.robot)
+    return WamScenario(directives=railway_directives(), **arm,
                        end_effector_frame=GRASP_FRAME, perturbations=list(perturbations),
                        control_period=control_period,
                        plant_config=MultibodyPlantConfig(time_step=control_period),

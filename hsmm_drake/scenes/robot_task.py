@@ -53,6 +53,7 @@ class TaskConfig:
     attractors: str = "segment_ends"  # the via-point systems' own points ("free" or "segment_ends")
     hold_duration: float = 1.1       # (s) of the default hold, as in the paper
     seed: int = 0
+    robot: str = "wam"               # the arm (hsmm_drake.station.arms): wam, panda, ur5, xarm7, ...
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

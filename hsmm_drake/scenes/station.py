@@ -36,7 +36,7 @@ The scene directives are loaded and flattened once per station; the end-effector
 resolved in one place, :func:`end_effector_frame`.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -55,6 +55,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, System
 
 from hsmm_drake.models import WAM_ON_TABLE_URL, add_package, find_frame, make_parser, resolve_url
 from hsmm_drake import _validate
+from hsmm_drake.station.arms import arm_scene_directives, default_joint_damping, get_arm
 from hsmm_drake.systems.controller import (CartesianCompliantController, CompliantControllerConfig,
                                            check_controller_config)
 from hsmm_drake.systems.perturbation import (PerturbationConfig, PerturbationForceSource,
@@ -87,6 +88,14 @@ class WamScenario:
 
     plant_config: MultibodyPlantConfig = field(
         default_factory=lambda: MultibodyPlantConfig(time_step=0.002))
+    robot: str = "wam"
+    """The arm (:mod:`hsmm_drake.station.arms`): ``wam``, ``panda``, ``ur5``, ``xarm7``, another
+    registered name or an arm YAML file. Any arm but the WAM replaces the WAM's scene: leave
+    ``model_file``, ``arm_model`` and ``arm_attached_models`` at their defaults (the station
+    loads the table, the arm at ``arm_mount`` and the pusher on its flange)."""
+    arm_mount: list[float] = field(default_factory=list)
+    """Where the arm's base stands (world, m); empty: the arm's default (the WAM's mount). The
+    tasks place it within the arm's reach (:func:`hsmm_drake.station.place_arm`)."""
     model_file: str = WAM_ON_TABLE_URL
     """Directives file (package:// URL or path) placing the WAM, its tool and the table."""
     directives: list[ModelDirective] = field(default_factory=list)
@@ -145,6 +154,41 @@ def check_scenario(scenario: WamScenario) -> None:
             raise ValueError(f"{name} needs 3 values (x, y, z), got {value}")
     if bool(scenario.camera_position) != bool(scenario.camera_target):
         raise ValueError("give both camera_position and camera_target, or neither")
+    if scenario.arm_mount:
+        _validate.array("arm_mount", scenario.arm_mount, shape=(3,))
+    get_arm(scenario.robot)                    # a clear error for an unknown robot
+
+
+_WAM_DAMPING = CompliantControllerConfig().joint_damping
+
+
+def resolve_robot(scenario: WamScenario) -> WamScenario:
+    """The scenario with its ``robot`` spelled out: for any arm but the WAM, the arm's scene
+    (table, arm at ``arm_mount``, pusher) in place of the WAM's ``model_file`` and the arm's
+    model instance as ``arm_model``. Unchanged for the WAM, or when already resolved."""
+    if scenario.robot == "wam" and not scenario.arm_mount:
+        return scenario
+    arm = get_arm(scenario.robot)
+    if scenario.robot != "wam" and not scenario.model_file and scenario.arm_model == arm.name:
+        return scenario                         # already resolved
+    if scenario.model_file != WAM_ON_TABLE_URL or scenario.arm_model != "wam" \
+            or list(scenario.arm_attached_models) != ["pusher"]:
+        raise ValueError(f"robot {scenario.robot!r} brings its own scene: leave model_file, arm_model and "
+                         "arm_attached_models at their defaults (or give robot: wam with your own scene)")
+    return replace(scenario, model_file="", arm_model=arm.name,
+                   initial_positions=list(scenario.initial_positions or arm.ready_posture),
+                   directives=arm_scene_directives(arm, scenario.arm_mount) + list(scenario.directives))
+
+
+def _arm_controller_config(scenario: WamScenario, controller_plant: MultibodyPlant) -> CompliantControllerConfig:
+    """The scenario's controller gains; for an arm other than the WAM whose joint damping was
+    left at the WAM's default, the arm's own (:func:`hsmm_drake.station.arms.default_joint_damping`)."""
+    config = scenario.controller
+    if scenario.robot == "wam" or list(config.joint_damping) != list(_WAM_DAMPING):
+        return config
+    arm = get_arm(scenario.robot)
+    damping = list(arm.joint_damping) or default_joint_damping(controller_plant.GetEffortUpperLimits())
+    return replace(config, joint_damping=damping)
 
 
 def _arm_position_slice(plant: MultibodyPlant, arm) -> np.ndarray:
@@ -156,6 +200,7 @@ def _arm_position_slice(plant: MultibodyPlant, arm) -> np.ndarray:
 
 def scene_directives(scenario: WamScenario) -> list[ModelDirective]:
     """The scenario's directives (model file first), flattened."""
+    scenario = resolve_robot(scenario)
     directives = []
     if scenario.model_file:
         try:
@@ -204,6 +249,7 @@ def make_controller_plant(scenario: WamScenario, scene_plant: MultibodyPlant,
                           directives: list[ModelDirective] | None = None) -> MultibodyPlant:
     """The controller's own copy of the arm: arm + tools only, base welded as in the scene.
     ``directives``: the scene's flattened directives, if already loaded."""
+    scenario = resolve_robot(scenario)
     plant = MultibodyPlant(0.0)
     plant.mutable_gravity_field().set_gravity_vector(scene_plant.gravity_field().gravity_vector())
     models = [scenario.arm_model] + list(scenario.arm_attached_models)
@@ -225,6 +271,7 @@ def add_scene_models(scenario: WamScenario, plant: MultibodyPlant,
                      directives: list[ModelDirective] | None = None) -> list[ModelDirective]:
     """Loads the scene into an unfinalized ``plant``, adds the grasps, finalizes it and sets the
     arm's initial positions; returns the flattened directives used."""
+    scenario = resolve_robot(scenario)
     directives = scene_directives(scenario) if directives is None else directives
     try:
         ProcessModelDirectives(ModelDirectives(directives=directives), plant, make_parser(plant))
@@ -271,6 +318,7 @@ def make_wam_station(scenario: WamScenario, meshcat: Meshcat | None = None) -> D
     controller needs the former (connect a zero source to let the arm hold its pose).
     """
     check_scenario(scenario)
+    scenario = resolve_robot(scenario)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name(PLANT)
@@ -281,8 +329,8 @@ def make_wam_station(scenario: WamScenario, meshcat: Meshcat | None = None) -> D
         raise ValueError("the controller's arm plant does not match the scene's arm")
     end_effector_frame(plant, scenario)          # a clear error if the scene lacks it
     controller = builder.AddNamedSystem(CONTROLLER, CartesianCompliantController(
-        controller_plant, end_effector_frame(controller_plant, scenario), scenario.controller,
-        scenario.control_period))
+        controller_plant, end_effector_frame(controller_plant, scenario),
+        _arm_controller_config(scenario, controller_plant), scenario.control_period))
     builder.Connect(plant.get_state_output_port(arm), controller.get_state_input_port())
     builder.Connect(controller.get_torque_output_port(), plant.get_actuation_input_port(arm))
     if meshcat is not None:
