@@ -38,6 +38,35 @@ def add_common(parser: argparse.ArgumentParser, out: str | None = None) -> None:
                         help="log the learning (EM iterations), every sweep run and full tracebacks")
 
 
+def robot_argument(text: str) -> str:
+    """argparse type of --robot: a registered arm or an arm YAML file (the registry's message
+    reaches the user)."""
+    from ..station import get_arm
+
+    try:
+        get_arm(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
+def add_robot(parser: argparse.ArgumentParser) -> None:
+    """--robot: the arm of the robot tasks."""
+    parser.add_argument("--robot", type=robot_argument, default="wam", metavar="ARM",
+                        help="the arm: wam (default), panda, ur5, xarm7 (these three need the 'robots' extra: "
+                             "pip install 'hsmm_drake[robots]') or an arm YAML file (see the README)")
+
+
+def check_model_robot(path, robot: str) -> None:
+    """ValueError when the model file at ``path`` says it was learned on another arm."""
+    from ..io import load_model
+
+    written_for = load_model(path)[2].get("robot", "wam")
+    if written_for != robot:
+        raise ValueError(f"{path} holds a skill learned on the {written_for} arm, not on {robot} "
+                         f"(give --robot {written_for}, or learn it anew)")
+
+
 def weighting_argument(text: str) -> WeightingChoice:
     """argparse type of --weighting: the parse error's own message reaches the user."""
     try:

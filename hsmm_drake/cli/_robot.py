@@ -16,11 +16,12 @@ from typing import Callable
 import numpy as np
 
 from ..progress import progress_bar, say
-from ._common import add_common, add_weighting, number, setup_logging, weightings
+from ._common import add_common, add_robot, add_weighting, check_model_robot, number, setup_logging, weightings
 
 
 def add_robot_arguments(parser, task_cls, out: str) -> None:
     add_common(parser, out=out)
+    add_robot(parser)
     defaults = task_cls.config_type()
     parser.add_argument("--states", type=int, default=defaults.n_states,
                         help=f"number of states K (default: {defaults.n_states}, the paper's)")
@@ -74,18 +75,19 @@ def run_robot(args, task_cls, summarize: Callable, figure: Callable, extra: Call
     from ..skill import Skill
 
     setup_logging(args.verbose)
-    task = task_cls(n_states=args.states, seed=args.seed, hold_duration=args.hold_duration)
+    task = task_cls(n_states=args.states, seed=args.seed, hold_duration=args.hold_duration, robot=args.robot)
     choices = weightings(args, task.weightings)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if args.model is not None:
+        check_model_robot(args.model, args.robot)
         skill = Skill.load(args.model)
         model_path = args.model
         say(f"loaded {args.model}: K = {skill.n_states} states")
     else:
         skill = robot_task.learn(task, progress=True)
-        model_path = skill.save(out / f"{task.name}_model.npz", {"task": task.name})
+        model_path = skill.save(out / f"{task.name}_model.npz", {"task": task.name, "robot": args.robot})
         say(f"learned K = {skill.n_states} states from {len(skill.demos)} demonstrations in "
             f"{time.perf_counter() - t0:.1f} s")
 

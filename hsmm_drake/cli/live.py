@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from ..progress import say
-from ._common import Command, add_common, setup_logging, weighting_argument
+from ._common import Command, add_common, add_robot, check_model_robot, setup_logging, weighting_argument
 
 
 def add_arguments(parser) -> None:
@@ -30,6 +30,7 @@ def add_arguments(parser) -> None:
 
     add_common(parser, out="outputs/live")
     parser.add_argument("--task", choices=TASKS, default="melody", help="the task (default: melody)")
+    add_robot(parser)
     parser.add_argument("--port", type=int, default=None,
                         help="Meshcat's port (default: the first free one from 7000)")
     choice = parser.add_mutually_exclusive_group()
@@ -67,16 +68,20 @@ def run(args) -> int:
         written_for = load_model(args.model)[2].get("task")
         if written_for not in (None, args.task):
             raise ValueError(f"{args.model} holds a skill of the {written_for} task, not of the {args.task} task")
+        if args.task != "s-shape":
+            check_model_robot(args.model, args.robot)
         say(f"loaded {args.model}: K = {skill.n_states} states")
     else:
         t0 = time.perf_counter()
-        skill = learn_skill(args.task, progress=True, seed=args.seed)
-        path = skill.save(args.out / f"live_{args.task.replace('-', '_')}_model.npz", {"task": args.task})
+        skill = learn_skill(args.task, progress=True, seed=args.seed, robot=args.robot)
+        arm = "" if args.robot == "wam" or args.task == "s-shape" else f"_{Path(args.robot).stem}"
+        path = skill.save(args.out / f"live_{args.task.replace('-', '_')}{arm}_model.npz",
+                          {"task": args.task, "robot": args.robot})
         say(f"learned K = {skill.n_states} states in {time.perf_counter() - t0:.1f} s; saved {path} "
             f"(next time: --model {path})")
     sound = {"auto": None, "on": True, "off": False}[args.sound]
     session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port,
-                          realtime_rate=args.realtime_rate, out=args.out, log=say, sound=sound)
+                          realtime_rate=args.realtime_rate, out=args.out, log=say, sound=sound, robot=args.robot)
     session.start(wall_time=args.duration)
     try:
         url = session.wait_ready(timeout=600)

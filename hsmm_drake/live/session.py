@@ -65,16 +65,16 @@ DELAY_WINDOW = 3.0
 
 # ---- the skill --------------------------------------------------------------------------------
 
-def robot_task(name: str, seed: int = 0):
-    """The :class:`~hsmm_drake.scenes.robot_task.RobotTask` of "melody" or "railway"."""
+def robot_task(name: str, seed: int = 0, robot: str = "wam"):
+    """The :class:`~hsmm_drake.scenes.robot_task.RobotTask` of "melody" or "railway" on ``robot``."""
     if name == "melody":
         from ..scenes.melody import MelodyTask
 
-        return MelodyTask(seed=seed)
+        return MelodyTask(seed=seed, robot=robot)
     if name == "railway":
         from ..scenes.railway_task import RailwayTask
 
-        return RailwayTask(seed=seed)
+        return RailwayTask(seed=seed, robot=robot)
     raise ValueError(f"unknown robot task {name!r}; valid: melody, railway")
 
 
@@ -84,7 +84,7 @@ def check_task(name: str) -> str:
     return name
 
 
-def learn_skill(task: str, progress: bool = False, seed: int = 0) -> Skill:
+def learn_skill(task: str, progress: bool = False, seed: int = 0, robot: str = "wam") -> Skill:
     """The task's skill, learned as its experiment learns it (LASA demonstrations for the S-shape,
     kinesthetic demonstrations on the simulated WAM for the robot tasks, with teacher noise
     drawn from ``seed``)."""
@@ -95,7 +95,7 @@ def learn_skill(task: str, progress: bool = False, seed: int = 0) -> Skill:
         return learn(SShapeConfig(seed=seed))
     from ..scenes import robot_task as protocol
 
-    return protocol.learn(robot_task(task, seed), progress=progress)
+    return protocol.learn(robot_task(task, seed, robot), progress=progress)
 
 
 def reference_paths(skill: Skill) -> list[np.ndarray]:
@@ -197,9 +197,10 @@ def _connect_common(builder, position_port, panel, weighter, bank, hand, clock, 
 
 
 def build_live(task: str, skill: Skill, meshcat: Meshcat, choice: WeightingChoice | None = None,
-               lam: float | None = None, notes: NotePlayer | None = None) -> LiveSetup:
+               lam: float | None = None, notes: NotePlayer | None = None, robot: str = "wam") -> LiveSetup:
     """The live diagram of ``task`` ("s-shape", "melody" or "railway") with ``skill``, starting with
-    ``choice`` (default :data:`DEFAULT_WEIGHTING`) or, with ``lam``, the time-space knob at lam."""
+    ``choice`` (default :data:`DEFAULT_WEIGHTING`) or, with ``lam``, the time-space knob at lam;
+    the robot tasks on the arm ``robot`` (:mod:`hsmm_drake.station.arms`)."""
     from ..systems.bank import LinearSystemBank
 
     check_task(task)
@@ -222,7 +223,8 @@ def build_live(task: str, skill: Skill, meshcat: Meshcat, choice: WeightingChoic
     paths = reference_paths(skill)
     if task == "s-shape":
         return _build_point(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths)
-    return _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes)
+    return _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes,
+                        robot)
 
 
 def _build_point(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths) -> LiveSetup:
@@ -251,10 +253,11 @@ def _build_point(builder, task, skill, meshcat, selector, panel, weighter, bank,
                      duration=1.5 * skill.n_steps * skill.dt)
 
 
-def _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes) -> LiveSetup:
+def _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes,
+                 arm: str = "wam") -> LiveSetup:
     from ..scenes.station import add_force_sources, end_effector_frame, make_wam_station, plant_of
 
-    robot = robot_task(task)
+    robot = robot_task(task, robot=arm)
     scenario = robot.scenario()
     station = builder.AddNamedSystem("station", make_wam_station(scenario, meshcat))
     plant = plant_of(station)
@@ -344,6 +347,7 @@ class LiveSession:
         out: folder for the melody's WAV files where there is no sound card (None: not written).
         log: called with one line per episode and event.
         sound: play the melody's notes (None: where the machine has a sound card).
+        robot: the arm of the robot tasks (``wam``, ``panda``, ``ur5``, ``xarm7``, ...).
         chunk: (s of simulated time) advanced between two looks at the requests.
         keep_frames: how many recent :class:`LiveFrame` s :meth:`frames` returns.
     """
@@ -351,8 +355,12 @@ class LiveSession:
     def __init__(self, task: str, skill: Skill, choice: WeightingChoice | None = None, lam: float | None = None,
                  port: int | None = None, realtime_rate: float = 1.0, out: Path | None = None,
                  log: Callable[[str], None] | None = None, sound: bool | None = None, chunk: float = 0.1,
-                 keep_frames: int = 5000):
+                 keep_frames: int = 5000, robot: str = "wam"):
         self.task = check_task(task)
+        from ..station import get_arm
+
+        get_arm(robot)                          # a clear error for an unknown arm
+        self.robot = robot
         self.skill, self.choice, self.lam, self.port = skill, choice, lam, port
         if not (np.isfinite(realtime_rate) and realtime_rate >= 0):
             raise ValueError(f"realtime_rate must be >= 0 (0: no pacing), got {realtime_rate}")
@@ -464,7 +472,8 @@ class LiveSession:
                 elif self.sound:
                     self.log("no sound card here (aplay, /dev/snd): each episode's melody goes to a WAV file")
             self._notes = notes
-            self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes)
+            self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes,
+                                    robot=self.robot)
             self.setup.view.add_listener(self._on_frame)
             self.simulator = Simulator(self.setup.diagram)
             self.simulator.set_target_realtime_rate(self.realtime_rate)
