@@ -33,6 +33,28 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
+PANDA_SCRIPT = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    import numpy as np
+    import hsmm_drake
+    from hsmm_drake.scenes.station import WamScenario, controller_of, make_wam_station
+    from pydrake.systems.analysis import Simulator
+
+    here = Path(hsmm_drake.__file__).resolve()
+    assert Path(sys.prefix).resolve() in here.parents, f"not the wheel's hsmm_drake: {here}"
+    station = make_wam_station(WamScenario(robot="panda"))
+    context = station.CreateDefaultContext()
+    station.GetInputPort("velocity_command").FixValue(context, np.zeros(3))
+    simulator = Simulator(station, context)
+    simulator.AdvanceTo(0.2)
+    arm = controller_of(station).plant
+    tip = station.GetOutputPort("wam.tip_position").Eval(simulator.get_context())
+    print("panda", arm.num_actuators(), "actuators, effort", arm.GetEffortUpperLimits().tolist(),
+          "tip", np.round(tip, 3))
+""")
+
+
 def test_wheel_installs_and_runs_a_wam_scene_outside_the_repository(tmp_path):
     source = tmp_path / "source"                     # build from a copy: no build/ left in the repository
     shutil.copytree(ROOT / "hsmm_drake", source / "hsmm_drake",
@@ -58,3 +80,23 @@ def test_wheel_installs_and_runs_a_wam_scene_outside_the_repository(tmp_path):
     cli = subprocess.run([str(venv / "bin" / "hsmm-drake"), "--help"], capture_output=True, text=True, env=env,
                          cwd=elsewhere)
     assert cli.returncode == 0 and "s-shape" in cli.stdout, cli.stderr
+
+    # The robots extra: declared in the wheel, and with it installed (pip resolves it offline from
+    # what the environment has) a Panda station builds from the other folder.
+    import zipfile
+
+    with zipfile.ZipFile(wheel) as archive:
+        metadata = next(archive.read(n).decode() for n in archive.namelist() if n.endswith(".dist-info/METADATA"))
+    assert "Provides-Extra: robots" in metadata
+    assert any(line.startswith("Requires-Dist: example-robot-data") and "extra == \"robots\"" in line
+               for line in metadata.splitlines()), metadata
+    from hsmm_drake.station.arms import example_robot_data_dir
+
+    if example_robot_data_dir() is None:
+        return                    # the extra cannot be installed offline here
+    subprocess.run([str(python), "-m", "pip", "install", "--no-index", "-q", f"hsmm_drake[robots] @ {wheel.as_uri()}"],
+                   check=True, env=env, cwd=tmp_path)
+    done = subprocess.run([str(python), "-c", PANDA_SCRIPT], capture_output=True, text=True,
+                          env=env | {"HSMM_DRAKE_CACHE": str(tmp_path / "cache")}, cwd=elsewhere)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "panda 7 actuators, effort [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]" in done.stdout, done.stdout

@@ -34,7 +34,6 @@ base_frame="base_link", flange_frame="tool0", ready_posture=[...]))``, or an arm
 (:func:`load_arm`) given as ``--robot myarm.yaml`` / ``robot: myarm.yaml``.
 """
 
-from __future__ import annotations
 
 import functools
 import hashlib

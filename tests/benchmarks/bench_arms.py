@@ -104,6 +104,7 @@ def melody_arm(robot, runs, processes, folder, seed=0):
     normal, rtf = {}, {}
     for w in ("thsmm", "gmm"):
         normal[w], rtf[w] = _timed_normal(task, skill, w)
+    melody_arm.skills[robot] = (task, skill)
     rng = np.random.default_rng(seed)
     offsets = rng.uniform(0.1, 0.6, runs)
     jobs = []
@@ -131,6 +132,19 @@ def melody_arm(robot, runs, processes, folder, seed=0):
     return out
 
 
+melody_arm.skills = {}
+
+
+def interleaved_rtf(repeats):
+    """The real-time factor of each arm's unperturbed tHSMM reproduction, timed in turn (arm after
+    arm, ``repeats`` rounds; the median), so that every arm sees the same load of the machine."""
+    walls = {robot: [] for robot in melody_arm.skills}
+    for _ in range(repeats):
+        for robot, (task, skill) in melody_arm.skills.items():
+            walls[robot].append(task.run_duration / _timed_normal(task, skill, "thsmm")[1])
+    return {robot: melody_arm.skills[robot][0].run_duration / float(np.median(w)) for robot, w in walls.items()}
+
+
 def railway_arm(robot, runs, processes, folder, seed=0):
     t0 = time.perf_counter()
     task = LoggedRailway(robot=robot)
@@ -153,12 +167,13 @@ def _fmt(x, digits=2):
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-def report(melody, railway):
+def report(melody, railway, rtf=None):
     print(f"\nmelody, holds of {HOLD} s after the arm leaves white (leave white -> reach red, s)")
     print(f"{'arm':7s} {'weighting':9s} {'normal':>7s} {'delay mean [min, max]':>24s} {'order':>6s} "
           f"{'limit margin rad':>17s} {'|tau|/effort':>13s} {'RTF':>5s}")
     checks = []
-    wam_rtf = next((m["weightings"]["thsmm"]["real_time_factor"] for m in melody if m["robot"] == "wam"), None)
+    rtf = rtf or {m["robot"]: m["weightings"]["thsmm"]["real_time_factor"] for m in melody}
+    wam_rtf = rtf.get("wam")
     for m in melody:
         for w, s in m["weightings"].items():
             d = [x for x in s["delays_s"] if x is not None]
@@ -173,7 +188,7 @@ def report(melody, railway):
             checks.append((f"{m['robot']} {w}: no joint beyond its limit", s["min_limit_margin_rad"] >= 0))
             checks.append((f"{m['robot']} {w}: torques within effort", s["max_torque_over_effort"] <= 1 + 1e-9))
         if wam_rtf and m["robot"] != "wam":
-            ratio = m["weightings"]["thsmm"]["real_time_factor"] / wam_rtf
+            ratio = rtf[m["robot"]] / wam_rtf
             checks.append((f"{m['robot']}: real-time factor {ratio:.2f} x the WAM's (>= 0.5)", ratio >= 0.5))
     for r in railway:
         print(f"\nrailway on {r['robot']} (GMM, {r['runs']} holds in the first curve): derailed {r['derailed']}/{r['runs']}, "
@@ -194,6 +209,8 @@ def main(argv=None):
     parser.add_argument("--railway", nargs="*", default=["panda"])
     parser.add_argument("--railway-runs", type=int, default=10)
     parser.add_argument("--processes", type=int, default=2)
+    parser.add_argument("--rtf-repeats", type=int, default=3,
+                        help="rounds of the interleaved real-time-factor timing (0: use the first runs)")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", category=RuntimeWarning)
@@ -205,8 +222,12 @@ def main(argv=None):
     for robot in args.railway:
         print(f"railway on {robot} ...", flush=True)
         railway.append(railway_arm(robot, args.railway_runs, args.processes, folder))
-    checks = report(melody, railway)
-    out = {"machine": platform.platform(), "melody": melody, "railway": railway,
+    rtf = interleaved_rtf(args.rtf_repeats) if args.rtf_repeats else None
+    if rtf:
+        print("real-time factor, tHSMM melody, interleaved median: "
+              + ", ".join(f"{robot} {value:.2f}" for robot, value in rtf.items()))
+    checks = report(melody, railway, rtf)
+    out = {"machine": platform.platform(), "melody": melody, "railway": railway, "interleaved_rtf": rtf,
            "checks": [{"check": name, "pass": bool(ok)} for name, ok in checks]}
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
