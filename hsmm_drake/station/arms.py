@@ -25,9 +25,11 @@ Loading (:func:`prepared_model_url`): the URDF is rewritten once into a cache fo
 Drake's parser gets a plain fixed-base arm: the URDF's own weld to ``world`` is dropped (the
 station welds the base to the table), locked joints become fixed, every movable joint gets a
 simple transmission (an actuator whose effort limit is the joint's ``effort``: the Panda has
-none), and the simulator-specific elements (``gazebo``, ``ros2_control``) and the unsupported
-joint friction attribute are removed. Meshes keep their ``package://example-robot-data/...``
-URLs, which :func:`hsmm_drake.models.add_package` maps to the wheel.
+none), the arm's links stop colliding with each other, the simulator-specific elements
+(``gazebo``, ``ros2_control``, ``safety_controller``) and the unsupported joint friction
+attribute are removed, and STL collision meshes are copied as OBJ. Meshes keep their
+``package://example-robot-data/...`` URLs, which :func:`hsmm_drake.models.add_package` maps to
+the wheel.
 
 Your own arm: ``register_arm(ArmSpec(name="myarm", urdf="/path/to/arm.urdf",
 base_frame="base_link", flange_frame="tool0", ready_posture=[...]))``, or an arm YAML file
@@ -232,6 +234,8 @@ def prepare_urdf(text: str, locked_joints=()) -> str:
                     j.remove(element)
         for dynamics in j.findall("dynamics"):
             dynamics.attrib.pop("friction", None)
+        for element in j.findall("safety_controller"):         # ROS-only, ignored by Drake (a warning)
+            j.remove(element)
     for j in root.findall("joint"):
         if j.get("type") not in ("revolute", "continuous", "prismatic"):
             continue
