@@ -11,6 +11,11 @@ again when it ends or on Reset. The page's controls (open "Controls" at its top 
   time-space knob     lam in [0, 1] (0: space, as GMM; 1: time, as tHSMM); moving it selects the knob
   Reset (key R), Stop
 
+Teach mode (``--teach``, the robot tasks): the controller is off and a hand you move from the page
+(arrow keys, PageUp/PageDown, sliders, a gamepad) guides the arm; Record / Stop record save each
+demonstration as CSV in --out, Learn fits the skill while the arm stays yours, then the arm
+reproduces it and the controls above act on it; Save writes the model file.
+
 The S-shape's point is kinematic: Hold freezes it (the experiment's hold), Push moves it.
 Try: ``hsmm-drake live --task melody``, hold the arm for a second after it leaves the white button
 with tHSMM, then select GMM and do it again: tHSMM plays red on time, GMM late.
@@ -41,6 +46,10 @@ def add_arguments(parser) -> None:
                         help="start with the time-space knob at LAM in [0, 1]")
     parser.add_argument("--model", type=Path, default=None,
                         help="a saved model file of the task (default: learn it now and save it in --out)")
+    parser.add_argument("--teach", action="store_true",
+                        help="teach the skill yourself first (robot tasks): guide the arm from the page, Record / "
+                             "Stop record two or more demonstrations (saved as CSV in --out), Learn, then perturb "
+                             "the reproduction as usual; Save writes the model file")
     parser.add_argument("--realtime-rate", type=float, default=1.0,
                         help="pacing: 1 is real time (default), 0 as fast as the machine goes")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
@@ -63,6 +72,9 @@ def run(args) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     args.out.mkdir(parents=True, exist_ok=True)
+    sound = {"auto": None, "on": True, "off": False}[args.sound]
+    if args.teach:
+        return _teach(args, sound)
     if args.model is not None:
         skill = Skill.load(args.model)
         written_for = load_model(args.model)[2].get("task")
@@ -79,7 +91,6 @@ def run(args) -> int:
                           {"task": args.task, "robot": args.robot})
         say(f"learned K = {skill.n_states} states in {time.perf_counter() - t0:.1f} s; saved {path} "
             f"(next time: --model {path})")
-    sound = {"auto": None, "on": True, "off": False}[args.sound]
     session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port,
                           realtime_rate=args.realtime_rate, out=args.out, log=say, sound=sound, robot=args.robot)
     session.start(wall_time=args.duration)
@@ -91,6 +102,30 @@ def run(args) -> int:
     except KeyboardInterrupt:
         say("stopping")
         session.request_stop()
+    return _report(session)
+
+
+def _teach(args, sound) -> int:
+    from ..live.teach import TeachSession
+
+    if args.model is not None:
+        raise ValueError("give --teach or --model, not both")
+    session = TeachSession(args.task, robot=args.robot, out=args.out, choice=args.weighting, lam=args.time,
+                           port=args.port, realtime_rate=args.realtime_rate, log=say, sound=sound)
+    session.start(wall_time=args.duration)
+    try:
+        url = session.wait_ready(timeout=600)
+        say(f"open {url} in a browser (Controls at its top right): guide the arm with the arrow keys, "
+            "PageUp/PageDown and the hand sliders; Record (C) / Stop record (X) twice or more, then Learn (L)")
+        while session.is_running():
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        say("stopping")
+        session.request_stop()
+    return _report(session)
+
+
+def _report(session) -> int:
     stats = session.join(timeout=30)
     say(f"simulated {stats.simulated:.1f} s in {stats.wall:.1f} s (real-time factor {stats.real_time_factor:.2f}), "
         f"{len(stats.episodes)} episodes")

@@ -455,6 +455,13 @@ class LiveSession:
         """Builds the page and the diagram, then simulates until Stop, :meth:`request_stop`,
         ``wall_time`` seconds, or ``episodes`` finished episodes. ``on_tick(session)`` is called
         between chunks, in this thread (it may use :attr:`meshcat`)."""
+        self._open_meshcat()
+        try:
+            return self._reproduce(wall_time, on_tick, episodes)
+        finally:
+            self.ready.set()
+
+    def _open_meshcat(self) -> Meshcat:
         params = MeshcatParams()
         if self.port is not None:
             params.port = self.port
@@ -463,26 +470,28 @@ class LiveSession:
         except RuntimeError as err:
             raise ValueError(f"cannot start Meshcat{'' if self.port is None else f' on port {self.port}'}: "
                              f"{err}") from None
-        try:
-            notes = None
-            if self.task == "melody" and self.sound is not False:
-                player = NotePlayer()
-                if player.available:
-                    notes = player
-                elif self.sound:
-                    self.log("no sound card here (aplay, /dev/snd): each episode's melody goes to a WAV file")
-            self._notes = notes
-            self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes,
-                                    robot=self.robot)
-            self.setup.view.add_listener(self._on_frame)
-            self.simulator = Simulator(self.setup.diagram)
-            self.simulator.set_target_realtime_rate(self.realtime_rate)
-            self.simulator.Initialize()
-            self.url = self.meshcat.web_url()
-            self.ready.set()
-            return self._loop(wall_time, on_tick, episodes)
-        finally:
-            self.ready.set()
+        return self.meshcat
+
+    def _reproduce(self, wall_time, on_tick, episodes) -> LiveStats:
+        """Builds the live diagram of :attr:`skill` on the open Meshcat and runs it (:meth:`run`)."""
+        notes = None
+        if self.task == "melody" and self.sound is not False:
+            player = NotePlayer()
+            if player.available:
+                notes = player
+            elif self.sound:
+                self.log("no sound card here (aplay, /dev/snd): each episode's melody goes to a WAV file")
+        self._notes = notes
+        self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes,
+                                robot=self.robot)
+        self.setup.view.add_listener(self._on_frame)
+        self.simulator = Simulator(self.setup.diagram)
+        self.simulator.set_target_realtime_rate(self.realtime_rate)
+        self.simulator.Initialize()
+        self._pace_from = None
+        self.url = self.meshcat.web_url()
+        self.ready.set()
+        return self._loop(wall_time, on_tick, episodes)
 
     def _loop(self, wall_time, on_tick, episodes) -> LiveStats:
         setup, sim = self.setup, self.simulator
