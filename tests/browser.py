@@ -90,6 +90,11 @@ class Browser:
             return true;"""
         self.wait_for(lambda: self.driver.execute_script(opened), timeout, "Meshcat's control panel")
 
+    def control_names(self) -> list[str]:
+        """The labels of the controls on the page."""
+        return list(self.driver.execute_script(
+            "return Array.from(document.querySelectorAll('li.cr .property-name')).map(s => s.textContent.trim());"))
+
     def has_control(self, name: str) -> bool:
         return bool(self.driver.execute_script(self._FIND + "return findControl(arguments[0]) !== null;", name))
 
@@ -116,6 +121,16 @@ class Browser:
             box.blur();
             return true;"""
         self.wait_for(lambda: self.driver.execute_script(script, name, value), timeout, f"the slider {name!r}")
+
+    def press(self, key: str, times: int = 1, pause: float = 0.0) -> None:
+        """Presses ``key`` (a character, or a selenium ``Keys`` value such as ``Keys.ARROW_UP``)
+        ``times`` times, as real key events on the page (Meshcat maps their codes to buttons)."""
+        from selenium.webdriver.common.action_chains import ActionChains
+
+        for _ in range(times):
+            ActionChains(self.driver).send_keys(key).perform()
+            if pause:
+                time.sleep(pause)
 
     def screenshot(self, path) -> Path:
         path = Path(path)
