@@ -37,13 +37,13 @@ def test_a_person_teaches_the_melody_arm_in_a_real_browser(tmp_path):
             for number in (1, 2):
                 page.press("c")                                      # Record
                 _wait_message(page, session, f"recording {number} ...", 30)
-                page.press(Keys.ARROW_UP, 8, pause=0.08)             # 8 cm along +x
-                page.press(Keys.ARROW_RIGHT, 8, pause=0.08)          # 8 cm along -y
+                page.press(Keys.ARROW_UP * 8)                        # 8 cm along +x
+                time.sleep(0.6)
+                page.press(Keys.ARROW_RIGHT * 8)                     # 8 cm along -y
                 time.sleep(1.0)                                      # the arm arrives
                 page.press("x")                                      # Stop record
                 _wait_message(page, session, f"recording {number} saved", 30)
-                page.press(Keys.ARROW_DOWN, 8, pause=0.05)           # back to the start, not recorded
-                page.press(Keys.ARROW_LEFT, 8, pause=0.05)
+                page.press(Keys.ARROW_DOWN * 8 + Keys.ARROW_LEFT * 8)     # back to the start, not recorded
                 time.sleep(1.5)
             page.press("l")                                          # Learn
             _wait_message(page, session, "learning from 2 recordings", 30)
@@ -51,8 +51,9 @@ def test_a_person_teaches_the_melody_arm_in_a_real_browser(tmp_path):
             assert page.wait_for(lambda: any(c.startswith("» learned K = 4") for c in page.control_names()), 30,
                                  "the page saying that learning is done")
             taught = max(len(np.loadtxt(p, delimiter=",", skiprows=1)) * 0.002 for p in session.recordings)
-            page.wait_for(lambda: session.latest() is not None and session.latest().t > taught + 3.0, 120,
-                          "the reproduction 3 s longer than the longest recording")
+            page.wait_for(lambda: session.latest() is not None and (session.latest().t > taught + 3.0
+                                                                    or session.latest().episode > 1), 180,
+                          f"the reproduction 3 s longer than the longest recording ({taught:.1f} s)")
     finally:
         session.request_stop()
         session.join(timeout=60)

@@ -484,6 +484,7 @@ class LiveSession:
         self._notes = notes
         self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes,
                                 robot=self.robot)
+        self.setup.duration = self._episode_duration(self.setup)
         self.setup.view.add_listener(self._on_frame)
         self.simulator = Simulator(self.setup.diagram)
         self.simulator.set_target_realtime_rate(self.realtime_rate)
@@ -492,6 +493,10 @@ class LiveSession:
         self.url = self.meshcat.web_url()
         self.ready.set()
         return self._loop(wall_time, on_tick, episodes)
+
+    def _episode_duration(self, setup: LiveSetup) -> float:
+        """How long (s, without the time held) an episode lasts: the task's nominal length."""
+        return setup.duration
 
     def _loop(self, wall_time, on_tick, episodes) -> LiveStats:
         setup, sim = self.setup, self.simulator

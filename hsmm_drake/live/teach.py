@@ -406,12 +406,18 @@ class TeachSession(LiveSession):
             self.meshcat.Delete("/teach")
             self.meshcat.Delete("/drake/visualizer")
             self.phase = "reproduce"
+            self._taught_duration = self.skill.n_steps * self.skill.dt + 4.0
             remaining = None if wall_time is None else max(0.0, wall_time - (time.perf_counter() - started))
             stats = self._reproduce(remaining, self._with_save(on_tick), episodes)
             self.phase = "done"
             return stats
         finally:
             self.ready.set()
+
+    def _episode_duration(self, setup) -> float:
+        """An episode of the taught skill lasts the task's length or the skill's and 4 s, whichever
+        is longer (a demonstration may be longer than the scripted teacher's)."""
+        return max(setup.duration, getattr(self, "_taught_duration", 0.0))
 
     def _teach_loop(self, wall_time, on_tick, started) -> bool:
         """Simulates the teach diagram until learning has succeeded (True) or the session ends."""
