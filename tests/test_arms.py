@@ -277,3 +277,10 @@ def test_cli_refuses_a_model_of_another_arm(tmp_path, capsys):
     path = Skill.fit(demos, 0.05, 2).save(tmp_path / "m.npz", {"task": "melody", "robot": "panda"})
     assert main(["melody", "--model", str(path), "--runs", "0", "--no-html", "--out", str(tmp_path)]) == 2
     assert "learned on the panda arm, not on wam" in capsys.readouterr().err
+
+
+def test_the_wam_at_another_mount():
+    station = make_wam_station(WamScenario(arm_mount=[-0.45, 0.05, 0.75]))
+    plant = plant_of(station)
+    base = plant.GetFrameByName("base_link", plant.GetModelInstanceByName("wam"))
+    assert np.allclose(base.CalcPoseInWorld(plant.CreateDefaultContext()).translation(), [-0.45, 0.05, 0.75])

@@ -169,7 +169,7 @@ def resolve_robot(scenario: WamScenario) -> WamScenario:
     if scenario.robot == "wam" and not scenario.arm_mount:
         return scenario
     arm = get_arm(scenario.robot)
-    if scenario.robot != "wam" and not scenario.model_file and scenario.arm_model == arm.name:
+    if not scenario.model_file and scenario.arm_model == arm.name:
         return scenario                         # already resolved
     if scenario.model_file != WAM_ON_TABLE_URL or scenario.arm_model != "wam" \
             or list(scenario.arm_attached_models) != ["pusher"]:
