@@ -162,3 +162,12 @@ def test_teach_record_learn_reproduce_by_injected_clicks(tmp_path):
     ends = np.mean([r[-1] for r in recorded], axis=0)
     assert np.linalg.norm(reproduced[-1] - ends) <= 0.1 * span
     assert SAVE in session.meshcat.GetButtonNames()
+
+
+def test_cli_teach_errors(tmp_path, capsys):
+    from hsmm_drake.cli import main
+
+    assert main(["live", "--teach", "--task", "s-shape", "--out", str(tmp_path)]) == 2
+    assert "teach mode is for the robot tasks" in capsys.readouterr().err
+    assert main(["live", "--teach", "--model", str(tmp_path / "m.npz"), "--out", str(tmp_path)]) == 2
+    assert "give --teach or --model, not both" in capsys.readouterr().err
