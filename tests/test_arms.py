@@ -284,3 +284,45 @@ def test_the_wam_at_another_mount():
     plant = plant_of(station)
     base = plant.GetFrameByName("base_link", plant.GetModelInstanceByName("wam"))
     assert np.allclose(base.CalcPoseInWorld(plant.CreateDefaultContext()).translation(), [-0.45, 0.05, 0.75])
+
+
+@needs_robots
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+def test_a_learned_reach_on_the_arm(robot):
+    """A straight reach taught kinesthetically on the arm, learned and reproduced (tHSMM) with the
+    weighter and the bank in the loop: the arm follows the taught line and settles at its end."""
+    import warnings
+
+    from hsmm_drake.scenes import robot_task
+    from hsmm_drake.scenes.robot_task import RobotTask, TaskConfig, learn_skill
+    from hsmm_drake.systems.teacher import TeacherPath
+
+    start = np.asarray(scenario_tip(WamScenario(robot=robot)))
+    target = start + [0.05, -0.15, -0.12]
+
+    class Reach(RobotTask):
+        name = "reach"
+
+        def scenario(self, perturbations=()):
+            return WamScenario(robot=robot, perturbations=list(perturbations))
+
+        def teacher_path(self):
+            return TeacherPath(via_points=[target.tolist()], times=[2.0], position_noise=0.003, timing_noise=0.03,
+                               rest=0.8)
+
+        @property
+        def run_duration(self):
+            return 4.0
+
+    task = Reach(TaskConfig(n_states=3, eps=1.0, seed=1, attractors="segment_ends", robot=robot))
+    raw, period = robot_task.record_demonstrations(task)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        skill = learn_skill((raw, period), n_states=3, downsample=10, eps=1.0)
+    X = robot_task.run(task, skill, "thsmm").positions
+    end = np.mean([d[-1] for d in raw], axis=0)
+    a, b = raw[0][0], end
+    u = (b - a) / np.linalg.norm(b - a)
+    s = np.clip((X - a) @ u, 0.0, np.linalg.norm(b - a))
+    assert np.linalg.norm(X - (a + s[:, None] * u), axis=1).max() < 0.02
+    assert np.linalg.norm(X[-1] - end) < 0.01
