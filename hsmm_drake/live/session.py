@@ -65,16 +65,16 @@ DELAY_WINDOW = 3.0
 
 # ---- the skill --------------------------------------------------------------------------------
 
-def robot_task(name: str, seed: int = 0):
-    """The :class:`~hsmm_drake.scenes.robot_task.RobotTask` of "melody" or "railway"."""
+def robot_task(name: str, seed: int = 0, robot: str = "wam"):
+    """The :class:`~hsmm_drake.scenes.robot_task.RobotTask` of "melody" or "railway" on ``robot``."""
     if name == "melody":
         from ..scenes.melody import MelodyTask
 
-        return MelodyTask(seed=seed)
+        return MelodyTask(seed=seed, robot=robot)
     if name == "railway":
         from ..scenes.railway_task import RailwayTask
 
-        return RailwayTask(seed=seed)
+        return RailwayTask(seed=seed, robot=robot)
     raise ValueError(f"unknown robot task {name!r}; valid: melody, railway")
 
 
@@ -84,7 +84,7 @@ def check_task(name: str) -> str:
     return name
 
 
-def learn_skill(task: str, progress: bool = False, seed: int = 0) -> Skill:
+def learn_skill(task: str, progress: bool = False, seed: int = 0, robot: str = "wam") -> Skill:
     """The task's skill, learned as its experiment learns it (LASA demonstrations for the S-shape,
     kinesthetic demonstrations on the simulated WAM for the robot tasks, with teacher noise
     drawn from ``seed``)."""
@@ -95,7 +95,7 @@ def learn_skill(task: str, progress: bool = False, seed: int = 0) -> Skill:
         return learn(SShapeConfig(seed=seed))
     from ..scenes import robot_task as protocol
 
-    return protocol.learn(robot_task(task, seed), progress=progress)
+    return protocol.learn(robot_task(task, seed, robot), progress=progress)
 
 
 def reference_paths(skill: Skill) -> list[np.ndarray]:
@@ -197,9 +197,10 @@ def _connect_common(builder, position_port, panel, weighter, bank, hand, clock, 
 
 
 def build_live(task: str, skill: Skill, meshcat: Meshcat, choice: WeightingChoice | None = None,
-               lam: float | None = None, notes: NotePlayer | None = None) -> LiveSetup:
+               lam: float | None = None, notes: NotePlayer | None = None, robot: str = "wam") -> LiveSetup:
     """The live diagram of ``task`` ("s-shape", "melody" or "railway") with ``skill``, starting with
-    ``choice`` (default :data:`DEFAULT_WEIGHTING`) or, with ``lam``, the time-space knob at lam."""
+    ``choice`` (default :data:`DEFAULT_WEIGHTING`) or, with ``lam``, the time-space knob at lam;
+    the robot tasks on the arm ``robot`` (:mod:`hsmm_drake.station.arms`)."""
     from ..systems.bank import LinearSystemBank
 
     check_task(task)
@@ -225,7 +226,8 @@ def build_live(task: str, skill: Skill, meshcat: Meshcat, choice: WeightingChoic
     paths = reference_paths(skill)
     if task == "s-shape":
         return _build_point(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths)
-    return _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes)
+    return _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes,
+                        robot)
 
 
 def _build_point(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths) -> LiveSetup:
@@ -254,10 +256,11 @@ def _build_point(builder, task, skill, meshcat, selector, panel, weighter, bank,
                      duration=1.5 * skill.n_steps * skill.dt)
 
 
-def _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes) -> LiveSetup:
+def _build_robot(builder, task, skill, meshcat, selector, panel, weighter, bank, clock, paths, notes,
+                 arm: str = "wam") -> LiveSetup:
     from ..scenes.station import add_force_sources, end_effector_frame, make_wam_station, plant_of
 
-    robot = robot_task(task)
+    robot = robot_task(task, robot=arm)
     scenario = robot.scenario()
     station = builder.AddNamedSystem("station", make_wam_station(scenario, meshcat))
     plant = plant_of(station)
@@ -347,6 +350,7 @@ class LiveSession:
         out: folder for the melody's WAV files where there is no sound card (None: not written).
         log: called with one line per episode and event.
         sound: play the melody's notes (None: where the machine has a sound card).
+        robot: the arm of the robot tasks (``wam``, ``panda``, ``ur5``, ``xarm7``, ...).
         chunk: (s of simulated time) advanced between two looks at the requests.
         keep_frames: how many recent :class:`LiveFrame` s :meth:`frames` returns.
     """
@@ -354,8 +358,12 @@ class LiveSession:
     def __init__(self, task: str, skill: Skill, choice: WeightingChoice | None = None, lam: float | None = None,
                  port: int | None = None, realtime_rate: float = 1.0, out: Path | None = None,
                  log: Callable[[str], None] | None = None, sound: bool | None = None, chunk: float = 0.1,
-                 keep_frames: int = 5000):
+                 keep_frames: int = 5000, robot: str = "wam"):
         self.task = check_task(task)
+        from ..station import get_arm
+
+        get_arm(robot)                          # a clear error for an unknown arm
+        self.robot = robot
         self.skill, self.choice, self.lam, self.port = skill, choice, lam, port
         if not (np.isfinite(realtime_rate) and realtime_rate >= 0):
             raise ValueError(f"realtime_rate must be >= 0 (0: no pacing), got {realtime_rate}")
@@ -450,6 +458,13 @@ class LiveSession:
         """Builds the page and the diagram, then simulates until Stop, :meth:`request_stop`,
         ``wall_time`` seconds, or ``episodes`` finished episodes. ``on_tick(session)`` is called
         between chunks, in this thread (it may use :attr:`meshcat`)."""
+        self._open_meshcat()
+        try:
+            return self._reproduce(wall_time, on_tick, episodes)
+        finally:
+            self.ready.set()
+
+    def _open_meshcat(self) -> Meshcat:
         params = MeshcatParams()
         if self.port is not None:
             params.port = self.port
@@ -458,25 +473,33 @@ class LiveSession:
         except RuntimeError as err:
             raise ValueError(f"cannot start Meshcat{'' if self.port is None else f' on port {self.port}'}: "
                              f"{err}") from None
-        try:
-            notes = None
-            if self.task == "melody" and self.sound is not False:
-                player = NotePlayer()
-                if player.available:
-                    notes = player
-                elif self.sound:
-                    self.log("no sound card here (aplay, /dev/snd): each episode's melody goes to a WAV file")
-            self._notes = notes
-            self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes)
-            self.setup.view.add_listener(self._on_frame)
-            self.simulator = Simulator(self.setup.diagram)
-            self.simulator.set_target_realtime_rate(self.realtime_rate)
-            self.simulator.Initialize()
-            self.url = self.meshcat.web_url()
-            self.ready.set()
-            return self._loop(wall_time, on_tick, episodes)
-        finally:
-            self.ready.set()
+        return self.meshcat
+
+    def _reproduce(self, wall_time, on_tick, episodes) -> LiveStats:
+        """Builds the live diagram of :attr:`skill` on the open Meshcat and runs it (:meth:`run`)."""
+        notes = None
+        if self.task == "melody" and self.sound is not False:
+            player = NotePlayer()
+            if player.available:
+                notes = player
+            elif self.sound:
+                self.log("no sound card here (aplay, /dev/snd): each episode's melody goes to a WAV file")
+        self._notes = notes
+        self.setup = build_live(self.task, self.skill, self.meshcat, self.choice, self.lam, notes,
+                                robot=self.robot)
+        self.setup.duration = self._episode_duration(self.setup)
+        self.setup.view.add_listener(self._on_frame)
+        self.simulator = Simulator(self.setup.diagram)
+        self.simulator.set_target_realtime_rate(self.realtime_rate)
+        self.simulator.Initialize()
+        self._pace_from = None
+        self.url = self.meshcat.web_url()
+        self.ready.set()
+        return self._loop(wall_time, on_tick, episodes)
+
+    def _episode_duration(self, setup: LiveSetup) -> float:
+        """How long (s, without the time held) an episode lasts: the task's nominal length."""
+        return setup.duration
 
     def _loop(self, wall_time, on_tick, episodes) -> LiveStats:
         setup, sim = self.setup, self.simulator
