@@ -127,7 +127,7 @@ class Skill:
     @_single_threaded_blas
     def fit(cls, demos, dt: float, n_states: int | str = "auto", *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
-            form: str = DEFAULT_HSMM_FORM, order: int = 2, velocity_spread: float = 3.0,
+            form: str = DEFAULT_HSMM_FORM, order: int = 1, velocity_spread: float = 3.0,
             time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
             candidates=None) -> "Skill":
@@ -157,7 +157,9 @@ class Skill:
                 (position, velocity): the HSMM is learned on both, every weighting observes both
                 and the systems drive the acceleration
                 (:mod:`hsmm_drake.learning.second_order`). A point can then pass the same place
-                twice in opposite directions and follow the demonstrated speed.
+                twice in opposite directions and follow the demonstrated speed. Measured
+                (tests/benchmarks/bench_lasa.py, 34 shapes): order 2 makes TIME and tHSMM more
+                accurate, GMM, HMM and HSMM less, so the default stays 1.
             velocity_spread: second order only: the weightings observe the velocity with this
                 many times the demonstrations' spread (:func:`spread_velocities`), since a
                 reproduction's speed departs from the demonstrated one more than its position.
