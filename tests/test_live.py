@@ -10,7 +10,6 @@ Meshcat.
 import gc
 import warnings
 
-import msgpack
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
@@ -26,14 +25,7 @@ from hsmm_drake.live.session import LiveSession, build_live, make_selector, refe
 from hsmm_drake.live.systems import KnobFilters, LiveHand, LivePoint, SwitchableWeighter, TaskClock
 from hsmm_drake.mechanism import WeightingChoice
 from hsmm_drake.systems.weighter import HsmmWeighter
-
-
-def click(meshcat, name):
-    meshcat._InjectWebsocketMessage(msgpack.packb({"type": "button", "name": name}))
-
-
-def slide(meshcat, name, value):
-    meshcat._InjectWebsocketMessage(msgpack.packb({"type": "slider", "name": name, "value": float(value)}))
+from injected import click, slide
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,6 @@ demonstrations, learn, reproduce) without a browser."""
 
 import warnings
 
-import msgpack
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
@@ -13,14 +12,7 @@ from pydrake.systems.analysis import Simulator
 from hsmm_drake.data import load_demonstrations
 from hsmm_drake.live.teach import (LEARN, MIN_DURATION, RECORD, SAVE, SLIDERS, STOP_RECORD, TeachPanel, TeachSession,
                                    check_recording, check_recordings, learn_from_recordings, save_recording)
-
-
-def click(meshcat, name):
-    meshcat._InjectWebsocketMessage(msgpack.packb({"type": "button", "name": name}))
-
-
-def slide(meshcat, name, value):
-    meshcat._InjectWebsocketMessage(msgpack.packb({"type": "slider", "name": name, "value": float(value)}))
+from injected import click, slide
 
 
 @pytest.fixture(scope="module")
