@@ -175,6 +175,26 @@ def robot_probes():
             ("point plant x0 NaN", lambda: KinematicPointPlant([math.nan], 0.1), ["x0"]),
             ("point plant hold (5, 2)", lambda: KinematicPointPlant([0.0], 0.1, [(5, 2)]), ["hold"])):
         out.append(("Drake systems", label, call, names))
+    # a string is iterable: it must not reach numpy's "could not convert string to float: 'a'"
+    constant = [np.ones((20, 2)), np.ones((25, 2))]
+    for name, fit in (("GaussianMixture", lambda d, **kw: GaussianMixture(2, **kw).fit(d)),
+                      ("GaussianHMM", lambda d, **kw: GaussianHMM(2, **kw).fit(d)),
+                      ("GaussianHSMM", lambda d, **kw: GaussianHSMM(2, **kw).fit(d)),
+                      ("Skill", lambda d, **kw: Skill.fit(d, 0.01, 2, hsmm_options=kw or None))):
+        for label, value in (("'abc'", "abc"), ("['abc']", ["abc"]), ("[['a', 'b']]", [np.array([["a", "b"]])])):
+            out.append((f"{name}.fit", f"demos {label}", lambda fit=fit, value=value: fit(value),
+                        ["of numbers"]))
+        # all-identical points with no floor: the covariance is zero, and the error must say to regularize
+        out.append((f"{name}.fit", "reg=0 on identical points", lambda fit=fit: fit(constant, reg=0.0),
+                    ["add regularization"]))
+    from hsmm_drake.scenes.station import load_wam_scenario
+    for label, text, names in (("unclosed flow sequence", "initial_positions: [0, 1", ["not valid YAML"]),
+                               ("unclosed mapping", "controller: {", ["not valid YAML"]),
+                               ("bad indentation", "- a\n b: c", ["not valid YAML"]),
+                               ("a list at the root", "[1, 2]", ["mapping"]),
+                               ("an unknown field", "colour: red", ["colour"]),
+                               ("a number for a struct", "plant_config: 3", ["wrong kind"])):
+        out.append(("load_wam_scenario", f"YAML {label}", lambda text=text: load_wam_scenario(data=text), names))
     return out
 
 

@@ -26,6 +26,9 @@ def check_demonstrations(demos, n_states: int | None = None, n_dims: int | None 
     Raises:
         ValueError: naming the demonstration and the problem.
     """
+    if isinstance(demos, (str, bytes)):
+        raise ValueError(f"demonstrations must be a list of (N_m, D) arrays of numbers, got a {type(demos).__name__} "
+                         f"{_short(demos)}")
     if isinstance(demos, np.ndarray) and demos.ndim == 2:
         demos = [demos]
     if isinstance(demos, np.ndarray) and demos.ndim != 2:
@@ -38,7 +41,13 @@ def check_demonstrations(demos, n_states: int | None = None, n_dims: int | None 
         raise ValueError("no demonstrations were given (an empty list)")
     out = []
     for m, x in enumerate(demos):
-        x = np.asarray(x, dtype=float)
+        if isinstance(x, (str, bytes)):
+            raise ValueError(f"demonstration {m} must be an (N_m, D) array of numbers, got a {type(x).__name__} "
+                             f"{_short(x)}")
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"demonstration {m} must be an (N_m, D) array of numbers: {err}") from None
         if x.ndim != 2:
             hint = "; use x[:, None] for one-dimensional data" if x.ndim == 1 else ""
             raise ValueError(f"demonstration {m} has shape {x.shape}, expected (N_m, D){hint}")
@@ -62,6 +71,11 @@ def check_demonstrations(demos, n_states: int | None = None, n_dims: int | None 
                     f"demonstration {m} has {x.shape[0]} samples, fewer than the {n_states} states "
                     "(each state needs at least one sample of every demonstration)")
     return out
+
+
+def _short(text) -> str:
+    text = repr(text)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def check_n_states(n_states) -> int:

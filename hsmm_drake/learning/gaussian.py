@@ -53,14 +53,20 @@ def check_gaussians(means, covars) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError("means and covars must be finite")
     if means.size and np.abs(means).max() > 1e100:
         raise ValueError(f"means has entries beyond +-1e100 (max |value| {np.abs(means).max():.3g})")
-    if covars.size and not 1e-200 < np.abs(covars).max() < 1e200:
-        raise ValueError(f"covars have a magnitude of {np.abs(covars).max():.3g}, out of [1e-200, 1e200]")
+    if covars.size and not np.abs(covars).max() < 1e200:
+        raise ValueError(f"covars have a magnitude of {np.abs(covars).max():.3g}, beyond 1e200")
     if not np.allclose(covars, np.swapaxes(covars, 1, 2), atol=1e-10 * max(1.0, np.abs(covars).max())):
         raise ValueError("covars must be symmetric")
-    try:
-        np.linalg.cholesky(covars)
-    except np.linalg.LinAlgError:
-        raise ValueError("every covariance must be positive definite (add regularization)") from None
+    # Positive definiteness before the lower magnitude bound: a covariance of data with no spread is
+    # all zero, and what the user needs to hear then is that it is singular (add regularization).
+    for k, cov in enumerate(covars):
+        try:
+            np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            raise ValueError(f"the covariance of state {k} is not positive definite (the data has no spread "
+                             "in some direction there): add regularization (reg > 0)") from None
+    if covars.size and not np.abs(covars).max() > 1e-200:
+        raise ValueError(f"covars have a magnitude of {np.abs(covars).max():.3g}, below 1e-200")
     return means, covars
 
 

@@ -119,9 +119,41 @@ def load_wam_scenario(filename: str | None = None, *, data: str | None = None,
     missing keys keep their defaults."""
     if (filename is None) == (data is None):
         raise ValueError("give exactly one of filename or data")
-    return yaml_load_typed(schema=WamScenario,
-                           filename=None if filename is None else resolve_url(filename),
-                           data=data, defaults=defaults or WamScenario())
+    for name, value in (("filename", filename), ("data", data)):
+        if value is not None and not isinstance(value, str):
+            raise TypeError(f"{name} must be a string, got {type(value).__name__}")
+    source = "the scenario data" if filename is None else f"scenario file {filename!r}"
+    if filename is not None:
+        path = resolve_url(filename)
+        try:
+            with open(path, encoding="utf-8") as f:
+                data = f.read()
+        except OSError as err:
+            raise ValueError(f"cannot read {source}: {err.strerror or err}") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{source} is not UTF-8 text") from None
+    import yaml
+
+    # Check the YAML itself first: Drake's reader lets PyYAML's parser errors (and its own
+    # RuntimeError / AssertionError for schema mismatches) escape with many lines of context.
+    try:
+        root = yaml.safe_load(data)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ValueError(f"{source} is not valid YAML: {problem}{where}") from None
+    if root is None:
+        data = "{}"          # an empty document: every field keeps its default
+    elif not isinstance(root, dict):
+        raise ValueError(f"{source} must be a mapping of WamScenario fields, got a {type(root).__name__}")
+    try:
+        return yaml_load_typed(schema=WamScenario, data=data, defaults=defaults or WamScenario())
+    except (RuntimeError, AssertionError) as err:
+        detail = str(err).splitlines()[0] if str(err) else ""
+        if isinstance(err, AssertionError):
+            detail = f"a field has a value of the wrong kind ({detail or 'no detail'})"
+        raise ValueError(f"{source} does not match the WamScenario fields: {detail}") from None
 
 
 def check_scenario(scenario: WamScenario) -> None:
