@@ -14,7 +14,7 @@ import pkgutil
 import sys
 from importlib.metadata import entry_points
 
-from ._common import Command
+from ._common import Command, OneLineParser
 
 __all__ = ["Command", "build_parser", "commands", "main"]
 
@@ -36,7 +36,7 @@ def commands() -> dict[str, Command]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="hsmm-drake",
         description="Robot skills as blends of stable linear systems weighted by HSMM-family filters "
                     "(Calinon et al., IROS 2011), on Drake.")
@@ -57,6 +57,8 @@ def main(argv=None) -> int:
     """Runs a subcommand; returns its exit status (0 on success)."""
     args = build_parser().parse_args(argv)
     try:
+        if args._command.check is not None:
+            args._command.check(args)          # every option, before any work starts
         return int(args._command.run(args) or 0)
     except (ValueError, FileNotFoundError) as err:       # bad input: say what, without a traceback
         if getattr(args, "verbose", False):

@@ -26,6 +26,91 @@ class Command:
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int | None]
     description: str = ""
+    check: Callable[[argparse.Namespace], None] | None = None
+    """Checks the options (raises ValueError naming the option); ``main`` calls it before ``run``,
+    so a bad value is refused before any learning or simulation starts."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, with its errors on one line (the usage block is what --help is for)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} ({self.prog} --help lists the options)\n")
+
+
+# -- option checks (each raises ValueError naming the option) ---------------------------------------
+TASK_DIMS = {"s-shape": 2, "melody": 3, "railway": 3}
+"""The dimension of each task's skill: the S-shape's LASA plane, the robot tasks' hand position."""
+
+
+def check_real(option: str, value, **bounds) -> None:
+    """``value`` (None: not given) within the bounds of :func:`hsmm_drake._validate.real`."""
+    from .. import _validate
+
+    if value is not None:
+        _validate.real(option, value, **bounds)
+
+
+def check_int(option: str, value, low: int | None = None, high: int | None = None) -> None:
+    from .. import _validate
+
+    if value is not None:
+        _validate.integer(option, value, low=low, high=high)
+
+
+def check_grid(option: str, value) -> None:
+    """0 (none) or at least 2 points: one point is no sweep."""
+    if value is not None and not (value == 0 or value >= 2):
+        raise ValueError(f"{option} must be 0 (no sweep) or >= 2 points, got {value}")
+
+
+def check_out(option: str, path) -> None:
+    """An output folder: absent (it is made) or a folder, not a file."""
+    if path is not None and Path(path).exists() and not Path(path).is_dir():
+        raise ValueError(f"{option} {path} is a file, not a folder")
+
+
+def check_output_file(option: str, path) -> None:
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{option} {path} is a folder, not a file")
+    if not path.resolve().parent.is_dir():
+        raise ValueError(f"{option} {path}: its folder {path.resolve().parent} does not exist")
+
+
+def check_common(args) -> None:
+    """--seed (what numpy's generators accept) and --out."""
+    check_int("--seed", getattr(args, "seed", None), low=0, high=2**32 - 1)
+    check_out("--out", getattr(args, "out", None))
+
+
+def check_weightings(args, default) -> None:
+    """--w1/--w2 together, each in [0, 1] (the --weighting texts are parsed by argparse)."""
+    for option in ("--w1", "--w2"):
+        check_real(option, getattr(args, option[2:]), low=0.0, high=1.0)
+    weightings(args, default)
+
+
+def check_model_file(option: str, path, task: str | None = None, n_dims: int | None = None):
+    """The skill of the model file ``path``, refused in one line when it is not a skill's model file,
+    was written for another task, or has another dimension than the task's."""
+    from ..io import load_model
+    from ..skill import Skill
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{option} {path}: no such file")
+    try:
+        skill = Skill.load(path)
+        written_for = load_model(path)[2].get("task")
+    except ValueError as err:
+        raise ValueError(f"{option}: {err}") from None
+    if task is not None and written_for not in (None, task):
+        raise ValueError(f"{option} {path} holds a skill of the {written_for} task, not of the {task} task")
+    d = skill.systems.n_dims
+    if n_dims is not None and d != n_dims:
+        raise ValueError(f"{option} {path} holds a skill of dimension D = {d}; the {task} task needs D = {n_dims}")
+    return skill
 
 
 def add_common(parser: argparse.ArgumentParser, out: str | None = None) -> None:

@@ -16,7 +16,8 @@ from typing import Callable
 import numpy as np
 
 from ..progress import progress_bar, say
-from ._common import add_common, add_weighting, number, setup_logging, weightings
+from ._common import (TASK_DIMS, add_common, add_weighting, check_common, check_int, check_model_file, check_real,
+                      check_weightings, number, setup_logging, weightings)
 
 
 def add_robot_arguments(parser, task_cls, out: str) -> None:
@@ -36,6 +37,28 @@ def add_robot_arguments(parser, task_cls, out: str) -> None:
     parser.add_argument("--model", type=Path, default=None,
                         help="reproduce a saved model file instead of learning (skips the demonstrations)")
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat recordings")
+
+
+def check_robot_arguments(args, task_cls) -> None:
+    """Every option of a robot task's command, before the demonstrations are recorded."""
+    check_common(args)
+    check_int("--states", args.states, low=1, high=1000)
+    check_weightings(args, task_cls.weightings)
+    check_int("--runs", args.runs, low=0)
+    check_int("--processes", args.processes, low=1)
+    check_real("--hold-duration", args.hold_duration, low=0.0, low_open=True)
+    task = task_cls(n_states=args.states, seed=args.seed, hold_duration=args.hold_duration)
+    end = task.run_duration
+    if args.hold_duration >= end:
+        raise ValueError(f"--hold-duration {args.hold_duration:g} s must be shorter than the run ({end:g} s)")
+    if args.hold is not None:
+        start, duration = args.hold
+        check_real("--hold START", start, low=0.0)
+        check_real("--hold DURATION", duration, low=0.0, low_open=True)
+        if start >= end:
+            raise ValueError(f"--hold {start:g} {duration:g}: the hold must begin before the run ends ({end:g} s)")
+    if args.model is not None:
+        check_model_file("--model", args.model, task.name, TASK_DIMS.get(task.name))
 
 
 def stats(values) -> dict:

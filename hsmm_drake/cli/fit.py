@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..progress import progress_bar, say
-from ._common import Command, add_common, number, setup_logging
+from ._common import Command, add_common, check_common, check_int, check_output_file, check_real, number, setup_logging
 
 
 def add_arguments(parser) -> None:
@@ -35,6 +35,19 @@ def add_arguments(parser) -> None:
     parser.add_argument("--form", choices=("occupancy", "paper"), default="occupancy",
                         help="the HSMM form of the weightings named later (default: occupancy)")
     add_common(parser)
+
+
+def check(args) -> None:
+    check_common(args)
+    for path in args.files:
+        if not path.is_file():
+            raise ValueError(f"{path}: no such file")
+    check_output_file("--output", args.output)
+    check_real("--dt", args.dt, low=0.0, low_open=True)
+    if args.delimiter is not None and (args.delimiter == "" or args.delimiter in "0123456789.-+eE"):
+        raise ValueError(f"--delimiter {args.delimiter!r} cannot separate numbers (give e.g. ',' or ';')")
+    check_int("--states", args.states, low=1, high=1000)
+    check_real("--eps", args.eps, low=0.0, low_open=True)
 
 
 def run(args) -> int:
@@ -68,4 +81,4 @@ def run(args) -> int:
 
 
 COMMAND = Command("fit", "learn a skill from demonstration files (.npy/.npz/.csv) into a model file",
-                  add_arguments, run, description=__doc__)
+                  add_arguments, run, description=__doc__, check=check)

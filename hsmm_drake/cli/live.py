@@ -22,7 +22,8 @@ import time
 from pathlib import Path
 
 from ..progress import say
-from ._common import Command, add_common, setup_logging, weighting_argument
+from ._common import (TASK_DIMS, Command, add_common, check_common, check_model_file, check_real, setup_logging,
+                      weighting_argument)
 
 
 def add_arguments(parser) -> None:
@@ -49,24 +50,26 @@ def add_arguments(parser) -> None:
                              "episode's melody is written to a WAV file in --out), on, off")
 
 
-def run(args) -> int:
-    from ..io import load_model
-    from ..live.session import LiveSession, learn_skill
-    from ..skill import Skill
-
-    setup_logging(args.verbose)
+def check(args) -> None:
+    check_common(args)
     if args.time is not None and not 0.0 <= args.time <= 1.0:
         raise ValueError(f"--time must lie in [0, 1], got {args.time}")
     if args.port is not None and not 1024 <= args.port <= 65535:
         raise ValueError(f"--port must be in 1024..65535, got {args.port}")
-    if args.duration is not None and not args.duration > 0:
-        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+    check_real("--duration", args.duration, low=0.0, low_open=True)
+    check_real("--realtime-rate", args.realtime_rate, low=0.0)
+    if args.model is not None:
+        check_model_file("--model", args.model, args.task, TASK_DIMS[args.task])
+
+
+def run(args) -> int:
+    from ..live.session import LiveSession, learn_skill
+    from ..skill import Skill
+
+    setup_logging(args.verbose)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.model is not None:
         skill = Skill.load(args.model)
-        written_for = load_model(args.model)[2].get("task")
-        if written_for not in (None, args.task):
-            raise ValueError(f"{args.model} holds a skill of the {written_for} task, not of the {args.task} task")
         say(f"loaded {args.model}: K = {skill.n_states} states")
     else:
         t0 = time.perf_counter()
@@ -93,4 +96,4 @@ def run(args) -> int:
 
 
 COMMAND = Command("live", "a live Meshcat session: hold, push and switch the weighting in the browser, in real time",
-                  add_arguments, run, description=__doc__)
+                  add_arguments, run, description=__doc__, check=check)

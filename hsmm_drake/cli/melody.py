@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from ..progress import say
 from ._common import Command, number, print_outputs
-from ._robot import add_robot_arguments, format_stats, run_robot, stats, sweep_runs
+from ._robot import add_robot_arguments, check_robot_arguments, format_stats, run_robot, stats, sweep_runs
 
 KEY = "leave_white_to_reach_red"
 
@@ -68,5 +68,11 @@ def _wavs(experiment, out) -> None:
         experiment.outputs[f"wav {key}"] = write_melody_wav(out / f"melody_{key}.wav", result.presses)
 
 
+def check(args) -> None:
+    from ..scenes.melody import MelodyTask
+
+    check_robot_arguments(args, MelodyTask)
+
+
 COMMAND = Command("melody", "the melody task on the WAM (Fig. 3 top): timing after a hold",
-                  add_arguments, run, description=__doc__)
+                  add_arguments, run, description=__doc__, check=check)

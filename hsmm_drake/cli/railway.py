@@ -12,8 +12,8 @@ where and when the train derails) and railway_model.npz.
 from __future__ import annotations
 
 from ..progress import say
-from ._common import Command, number, print_outputs
-from ._robot import add_robot_arguments, run_robot, stats, sweep_runs
+from ._common import Command, check_int, number, print_outputs
+from ._robot import add_robot_arguments, check_robot_arguments, run_robot, stats, sweep_runs
 
 
 def add_arguments(parser) -> None:
@@ -87,5 +87,12 @@ def run(args) -> int:
     return 0
 
 
+def check(args) -> None:
+    from ..scenes.railway_task import RailwayTask
+
+    check_robot_arguments(args, RailwayTask)
+    check_int("--scan", args.scan, low=0)
+
+
 COMMAND = Command("railway", "the model railway task on the WAM (Fig. 3 bottom): the path after a hold",
-                  add_arguments, run, description=__doc__)
+                  add_arguments, run, description=__doc__, check=check)

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from ..progress import say
-from ._common import Command, add_common, add_weighting, number, print_outputs, setup_logging, weightings, write_json
+from ._common import (Command, add_common, add_weighting, check_common, check_int, check_model_file, check_weightings,
+                      number, print_outputs, setup_logging, weightings, write_json)
 
 
 def add_arguments(parser) -> None:
@@ -31,6 +32,30 @@ def add_arguments(parser) -> None:
     add_common(parser, out="outputs/reproduce")
 
 
+def _steps(args, skill, holds) -> int:
+    return args.steps if args.steps is not None else skill.n_steps + sum(last - first + 1 for first, last in holds)
+
+
+def check(args) -> None:
+    check_common(args)
+    check_weightings(args, ("thsmm",))
+    check_int("--steps", args.steps, low=1)
+    if not args.units.isprintable():
+        raise ValueError(f"--units must be printable text on one line, got {args.units!r}")
+    skill = check_model_file("model", args.model)
+    holds = [tuple(h) for h in (args.hold or [])]
+    n_steps = _steps(args, skill, holds)
+    for first, last in holds:
+        if not 1 <= first <= last <= n_steps:
+            raise ValueError(f"--hold {first} {last} must satisfy 1 <= FIRST <= LAST <= the {n_steps} steps")
+    if args.x0 is not None:
+        D = skill.systems.n_dims
+        if len(args.x0) != D:
+            raise ValueError(f"--x0 has {len(args.x0)} values; the skill's points have D = {D}")
+        if not np.all(np.isfinite(args.x0)):
+            raise ValueError(f"--x0 must be finite, got {args.x0}")
+
+
 def run(args) -> int:
     from ..plots import reproduction_figure
     from ..recording import record_point_reproductions
@@ -39,8 +64,7 @@ def run(args) -> int:
     setup_logging(args.verbose)
     skill = Skill.load(args.model)
     holds = [tuple(h) for h in (args.hold or [])]
-    held_steps = sum(last - first + 1 for first, last in holds)
-    n_steps = args.steps or skill.n_steps + held_steps
+    n_steps = _steps(args, skill, holds)
     x0 = None if args.x0 is None else np.asarray(args.x0, float)
     choices = weightings(args, ("thsmm",))
     args.out.mkdir(parents=True, exist_ok=True)
@@ -81,4 +105,4 @@ def run(args) -> int:
 
 
 COMMAND = Command("reproduce", "reproduce a model file with weightings and holds: figure, metrics, HTML",
-                  add_arguments, run, description=__doc__)
+                  add_arguments, run, description=__doc__, check=check)

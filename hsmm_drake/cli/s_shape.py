@@ -15,7 +15,8 @@ import numpy as np
 
 from ..progress import progress_bar, say
 from ..scenes.s_shape import PAPER_MECHANISMS as DEFAULT_WEIGHTINGS
-from ._common import Command, add_common, add_weighting, number, print_outputs, setup_logging, weightings, write_json
+from ._common import (Command, add_common, add_weighting, check_common, check_grid, check_int, check_weightings, number,
+                      print_outputs, setup_logging, weightings, write_json)
 
 
 def add_arguments(parser) -> None:
@@ -35,6 +36,27 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
 
 
+def check(args) -> None:
+    from ..data import lasa_shapes
+
+    check_common(args)
+    shapes = lasa_shapes()
+    if args.shape not in shapes:
+        raise ValueError(f"--shape {args.shape!r} is not a LASA shape; valid: {', '.join(shapes)}")
+    check_int("--states", args.states, low=1, high=1000)
+    check_int("--samples", args.samples, low=2)
+    if args.samples < args.states:
+        raise ValueError(f"--samples {args.samples} must be at least --states {args.states} "
+                         "(every state needs samples of every demonstration)")
+    check_int("--steps", args.steps, low=2)
+    first, last = args.hold
+    if not (1 <= first <= last < args.steps):
+        raise ValueError(f"--hold {first} {last} must satisfy 1 <= FIRST <= LAST < --steps ({args.steps})")
+    check_weightings(args, DEFAULT_WEIGHTINGS)
+    check_grid("--grid", args.grid)
+    check_grid("--knob", args.knob)
+
+
 def run(args) -> int:
     from ..recording import record_point_reproductions
     from ..scenes.knob import per_state_example, per_state_figure
@@ -43,8 +65,6 @@ def run(args) -> int:
 
     setup_logging(args.verbose)
     first, last = args.hold
-    if not (1 <= first <= last < args.steps):
-        raise ValueError(f"--hold {first} {last} must satisfy 1 <= FIRST <= LAST < --steps ({args.steps})")
     config = SShapeConfig(shape=args.shape, n_samples=args.samples, n_states=args.states, hold=(first, last),
                           n_steps_perturbed=args.steps, form=args.form, seed=args.seed)
     choices = weightings(args, DEFAULT_WEIGHTINGS)
@@ -118,4 +138,4 @@ def run(args) -> int:
 
 
 COMMAND = Command("s-shape", "the S-shape experiment (Fig. 2): every weighting, normal and held",
-                  add_arguments, run, description=__doc__)
+                  add_arguments, run, description=__doc__, check=check)

@@ -74,21 +74,48 @@ def add_report_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def _error(command: str, message) -> None:
+    """One line, prefixed as every ``hsmm-drake`` subcommand's errors are."""
+    text = " ".join(str(message).split())
+    print(f"hsmm-drake {command}: error: {text}", file=sys.stderr)
+
+
+def check_study_arguments(args) -> str | None:
+    """What is wrong with the options of ``study`` (None: nothing), before the study file is read."""
+    from pathlib import Path
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return f"--out {out} is a file, not a folder"
+    if args.workers is not None and args.workers < 1:
+        return f"--workers must be >= 1, got {args.workers}"
+    if args.limit is not None and args.limit < 1:
+        return f"--limit must be >= 1, got {args.limit}"
+    if args.scheduler is not None:
+        if args.engine != "dask":
+            return f"--scheduler needs --engine dask, got --engine {args.engine}"
+        if args.workers is not None:
+            return "--workers is set by the cluster when --scheduler is given; drop one of them"
+        address = args.scheduler.partition("://")[2] if "://" in args.scheduler else args.scheduler
+        host, _, port = address.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            return f"--scheduler {args.scheduler!r} is not an address such as tcp://HOST:8786"
+    return None
+
+
 def run_study_command(args) -> int:
     from .engine import make_batches, run_study
     from .results import ResultStore
     from .spec import StudyError, load_study
 
+    problem = check_study_arguments(args)
+    if problem:
+        _error("study", problem)
+        return 2
     try:
         study = load_study(args.study)
     except StudyError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    if args.workers is not None and args.workers < 1:
-        print(f"error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
-        return 2
-    if args.limit is not None and args.limit < 1:
-        print(f"error: --limit must be >= 1, got {args.limit}", file=sys.stderr)
+        _error("study", err)
         return 2
     print(study.describe())
     if args.dry_run:
@@ -105,7 +132,7 @@ def run_study_command(args) -> int:
         summary = run_study(study, args.out, engine=args.engine, scheduler=args.scheduler, workers=args.workers,
                             progress=not args.no_progress, retry_failed=args.retry_failed, limit=args.limit)
     except (ValueError, RuntimeError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
+        _error("study", err)
         return 1
     except KeyboardInterrupt:
         print(f"interrupted: the finished batches are in {args.out}/results; run the same command to resume",
@@ -123,12 +150,21 @@ def run_study_command(args) -> int:
 
 
 def run_report_command(args) -> int:
+    from pathlib import Path
+
     from .report import make_report
 
+    folder = Path(args.dir)
+    if not folder.is_dir():
+        _error("report", f"DIR {folder}: no such folder (give a study's --out folder)")
+        return 2
+    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
+        _error("report", f"--out {args.out} is a file, not a folder")
+        return 2
     try:
         written = make_report(args.dir, args.out)
-    except FileNotFoundError as err:
-        print(f"error: {err}", file=sys.stderr)
+    except (FileNotFoundError, ValueError) as err:
+        _error("report", err)
         return 2
     for path in written.values():
         print(f"wrote {path}")
@@ -136,7 +172,9 @@ def run_report_command(args) -> int:
 
 
 def main_study(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="hsmm-drake study", description=STUDY_HELP, epilog=STUDY_EPILOG,
+    from ..cli._common import OneLineParser
+
+    parser = OneLineParser(prog="hsmm-drake study", description=STUDY_HELP, epilog=STUDY_EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     _study_arguments(parser)
     args = parser.parse_args(argv)
@@ -144,7 +182,9 @@ def main_study(argv=None) -> int:
 
 
 def main_report(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="hsmm-drake report", description=REPORT_HELP)
+    from ..cli._common import OneLineParser
+
+    parser = OneLineParser(prog="hsmm-drake report", description=REPORT_HELP)
     _report_arguments(parser)
     args = parser.parse_args(argv)
     return args.func(args)

@@ -214,7 +214,10 @@ def load_study(path) -> Study:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise StudyError(f"{path}: not valid YAML ({err})") from None
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise StudyError(f"{path}: not valid YAML: {problem}{where}") from None
     study = study_from_dict(data, where=str(path), default_name=path.stem)
     study.source = str(path)
     return study
