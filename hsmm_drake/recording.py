@@ -14,8 +14,12 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, Rgba, Sphere
+from pydrake.geometry import Meshcat, MeshcatParams, Rgba, Sphere
 from pydrake.math import RigidTransform
+
+LOOPBACK = "127.0.0.1"
+"""Where the Meshcat servers of this package listen by default: this machine only (Drake's own
+default, "*", is every interface, and the live page drives the robot)."""
 
 PALETTE = [Rgba(0.85, 0.33, 0.10, 1), Rgba(0.0, 0.45, 0.74, 1), Rgba(0.47, 0.67, 0.19, 1),
            Rgba(0.49, 0.18, 0.56, 1), Rgba(0.93, 0.69, 0.13, 1), Rgba(0.30, 0.75, 0.93, 1),
@@ -28,7 +32,7 @@ def quiet_meshcat() -> Meshcat:
     level = logger.level
     logger.setLevel(logging.WARNING)
     try:
-        return Meshcat()
+        return Meshcat(MeshcatParams(host=LOOPBACK))      # this machine only (Drake's default: every interface)
     finally:
         logger.setLevel(level)
 

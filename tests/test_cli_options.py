@@ -134,7 +134,8 @@ CASES = [
         (["--model", "{missing}"], "--model"), (["--model", "{melody}"], "--model"),
         (["--task", "melody", "--model", "{plane}"], "--model"),
         (["--realtime-rate", "-1"], "--realtime-rate"), (["--duration", "0"], "--duration"),
-        (["--sound", "loud"], "--sound"), *COMMON]],
+        (["--sound", "loud"], "--sound"), (["--host", ""], "--host"), (["--host", "http://x"], "--host"),
+        *COMMON]],
     # study and report
     *[("study", extra, option) for extra, option in [
         (["{missing}"], "missing.npz"), (["{bad_yaml}"], "not valid YAML"), (["--out", "{file}"], "--out"),

@@ -33,6 +33,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--task", choices=TASKS, default="melody", help="the task (default: melody)")
     parser.add_argument("--port", type=int, default=None,
                         help="Meshcat's port (default: the first free one from 7000)")
+    parser.add_argument("--host", default=None, metavar="HOST",
+                        help="the interface the page listens on (default: 127.0.0.1, this machine only). "
+                             "0.0.0.0 or '*' exposes it to the network: anyone who reaches it can push, "
+                             "hold, switch and stop the robot")
     choice = parser.add_mutually_exclusive_group()
     choice.add_argument("--weighting", "-w", type=weighting_argument, default=None, metavar="W",
                         help="the weighting to start with: a mechanism (time, gmm, hmm, thmm, hsmm, thsmm) or "
@@ -51,6 +55,8 @@ def add_arguments(parser) -> None:
 
 
 def check(args) -> None:
+    from ..live.session import check_host
+
     check_common(args)
     if args.time is not None and not 0.0 <= args.time <= 1.0:
         raise ValueError(f"--time must lie in [0, 1], got {args.time}")
@@ -58,12 +64,19 @@ def check(args) -> None:
         raise ValueError(f"--port must be in 1024..65535, got {args.port}")
     check_real("--duration", args.duration, low=0.0, low_open=True)
     check_real("--realtime-rate", args.realtime_rate, low=0.0)
+    if args.host is not None:
+        try:
+            check_host(args.host)
+        except ValueError:
+            raise ValueError(f"--host must be a host name or an IP address such as 127.0.0.1 or 0.0.0.0, "
+                             f"got {args.host!r}") from None
     if args.model is not None:
         check_model_file("--model", args.model, args.task, TASK_DIMS[args.task])
 
 
 def run(args) -> int:
-    from ..live.session import LiveSession, learn_skill
+    from ..live.session import LiveSession, is_loopback, learn_skill
+    from ..recording import LOOPBACK
     from ..skill import Skill
 
     setup_logging(args.verbose)
@@ -78,7 +91,11 @@ def run(args) -> int:
         say(f"learned K = {skill.n_states} states in {time.perf_counter() - t0:.1f} s; saved {path} "
             f"(next time: --model {path})")
     sound = {"auto": None, "on": True, "off": False}[args.sound]
-    session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port,
+    host = LOOPBACK if args.host is None else args.host
+    if not is_loopback(host):
+        say(f"warning: the page listens on {host!r}, not only on this machine: anyone who can reach this "
+            "machine can open it and push, hold, switch or stop the robot")
+    session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port, host=host,
                           realtime_rate=args.realtime_rate, out=args.out, log=say, sound=sound)
     session.start(wall_time=args.duration)
     try:

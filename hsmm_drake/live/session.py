@@ -44,6 +44,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from ..mechanism import LABELS, WeightingChoice
+from ..recording import LOOPBACK
 from ..skill import Skill
 from .controls import MAX_FORCE, ControlPanel
 from .systems import KnobFilters, LiveHand, LivePoint, SwitchableWeighter, TaskClock
@@ -318,6 +319,25 @@ class Episode:
                 f"delay {self.delay:+.2f} s{extra}")
 
 
+def check_host(host) -> str:
+    """A host name or address for Meshcat to listen on ("*": every interface)."""
+    if not isinstance(host, str) or not host or not host.isprintable() or any(c in host for c in " /\t@"):
+        raise ValueError(f"host must be a host name or an IP address such as 127.0.0.1 or 0.0.0.0, got {host!r}")
+    return host
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is this machine only (127.0.0.0/8, ::1 or localhost)."""
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
 @dataclass
 class LiveStats:
     """What a session measured: simulated and wall-clock seconds spent advancing, and episodes."""
@@ -340,6 +360,9 @@ class LiveSession:
         choice: the weighting to start with (default :data:`DEFAULT_WEIGHTING`), or
         lam: the time-space knob's lam to start with the knob.
         port: the Meshcat port (default: Drake's, the first free from 7000).
+        host: the interface Meshcat listens on (default: :data:`LOOPBACK`, this machine only;
+            anyone who can open the page can push, hold, switch and stop the robot, so expose it,
+            e.g. with "0.0.0.0" or "*", only on purpose).
         realtime_rate: the pacing (1: real time; 0: as fast as the machine goes).
         out: folder for the melody's WAV files where there is no sound card (None: not written).
         log: called with one line per episode and event.
@@ -351,9 +374,10 @@ class LiveSession:
     def __init__(self, task: str, skill: Skill, choice: WeightingChoice | None = None, lam: float | None = None,
                  port: int | None = None, realtime_rate: float = 1.0, out: Path | None = None,
                  log: Callable[[str], None] | None = None, sound: bool | None = None, chunk: float = 0.1,
-                 keep_frames: int = 5000):
+                 keep_frames: int = 5000, host: str = LOOPBACK):
         self.task = check_task(task)
         self.skill, self.choice, self.lam, self.port = skill, choice, lam, port
+        self.host = check_host(host)
         if not (np.isfinite(realtime_rate) and realtime_rate >= 0):
             raise ValueError(f"realtime_rate must be >= 0 (0: no pacing), got {realtime_rate}")
         if port is not None and not (isinstance(port, int) and 1024 <= port <= 65535):
@@ -447,7 +471,7 @@ class LiveSession:
         """Builds the page and the diagram, then simulates until Stop, :meth:`request_stop`,
         ``wall_time`` seconds, or ``episodes`` finished episodes. ``on_tick(session)`` is called
         between chunks, in this thread (it may use :attr:`meshcat`)."""
-        params = MeshcatParams()
+        params = MeshcatParams(host=self.host)
         if self.port is not None:
             params.port = self.port
         try:
