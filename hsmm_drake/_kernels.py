@@ -70,19 +70,36 @@ def softmax_numpy(u):
 
 
 def hsmm_step_numpy(pred, log_b, transmat, pmf, ends_at):
-    """One step of the residual-duration filter. Returns (new predicted alpha_hat, h)."""
+    """One step of the residual-duration filter. Returns (new predicted alpha_hat, h).
+
+    h_i is P(state i | x_1..x_n), the softmax of log b_i + log occupancy_i over the occupied states;
+    each row of alpha_hat is then scaled by e_i = h_i / occupancy_i. Neither can overflow, however
+    far x is (the far-field stand-ins of ``weighting.log_densities`` are about -1e300, so the
+    log-occupancies vanish in their rounding): the softmax is over the occupied states only (an
+    unoccupied one has nothing to scale, so it gets e_i = 0, never inf x 0), and a row whose
+    occupancy is at most TINY is scaled as (alpha_hat / occupancy) x h_i instead.
+    """
     occupancy = pred.sum(axis=1)
-    if log_b is None:
-        e = np.full(len(occupancy), 1.0 / occupancy.sum())
+    if log_b is None:                        # no observation: h is the occupancy, e one factor for all
+        total = occupancy.sum()
+        h = occupancy / total
+        share = pred * (1.0 / total)
     else:
-        v = log_b + np.log(occupancy + TINY)
-        v[occupancy <= 0] = -np.inf
-        e = np.exp(np.minimum(log_b - v.max(), MAX_EXP))
-        e /= e @ occupancy
-    h = e * occupancy
-    ends = e * pred[:, 0]
+        occupied = occupancy > 0
+        v = np.log(occupancy, out=np.full(len(occupancy), -np.inf), where=occupied)
+        observed = v + log_b                 # unoccupied states stay at -inf
+        if observed.max() > -np.inf:         # else no occupied state explains x: it tells nothing among them
+            v = observed
+        h = np.exp(v - v.max())
+        h /= h.sum()
+        large = occupancy > TINY             # there h / occupancy <= 1 / TINY is finite
+        share = pred * np.divide(h, occupancy, out=np.zeros(len(occupancy)), where=large)[:, None]
+        if np.count_nonzero(large) != np.count_nonzero(occupied):
+            small = occupied & ~large        # rows of occupancy in (0, TINY]: (alpha_hat / occupancy) x h
+            share[small] = pred[small] / occupancy[small, None] * h[small, None]
+    ends = share[:, 0]
     new = pmf * (ends @ transmat)[:, None]
-    new[:, :-1] += pred[:, 1:] * e[:, None]
+    new[:, :-1] += share[:, 1:]
     if ends_at:
         total = ends.sum()
         if total > TINY:
@@ -186,6 +203,7 @@ def _softmax_loops(u):
 
 
 def _hsmm_step_loops(pred, log_b, observe, transmat, pmf, ends_at):
+    """The loop twin of :func:`hsmm_step_numpy` (same formulas, same guards)."""
     k, dm = pred.shape
     occupancy = np.empty(k)
     for i in range(k):
@@ -193,38 +211,57 @@ def _hsmm_step_loops(pred, log_b, observe, transmat, pmf, ends_at):
         for d in range(dm):
             s += pred[i, d]
         occupancy[i] = s
+    h = np.empty(k)
     e = np.empty(k)
+    by_row = np.zeros(k, dtype=np.bool_)   # an occupancy in (0, TINY]: (alpha_hat / occupancy) x h
     if observe:
-        m = -np.inf
+        m = -np.inf                        # over the occupied states only
+        m_all = -np.inf
         for i in range(k):
             if occupancy[i] > 0:
-                v = log_b[i] + math.log(occupancy[i])
-                if v > m:
-                    m = v
-        z = 0.0
+                lo = math.log(occupancy[i])
+                h[i] = lo + log_b[i]
+                if h[i] > m:
+                    m = h[i]
+                if lo > m_all:
+                    m_all = lo
+            else:
+                h[i] = -np.inf
+        if not m > -np.inf:                # no occupied state explains x: it tells nothing among them
+            m = m_all
+            for i in range(k):
+                h[i] = math.log(occupancy[i]) if occupancy[i] > 0 else -np.inf
+        total = 0.0
         for i in range(k):
-            e[i] = math.exp(min(log_b[i] - m, MAX_EXP))
-            z += e[i] * occupancy[i]
-    else:
-        z = 0.0
+            h[i] = math.exp(h[i] - m)
+            total += h[i]
         for i in range(k):
-            e[i] = 1.0
-            z += occupancy[i]
-    h = np.empty(k)
+            h[i] /= total
+            e[i] = h[i] / occupancy[i] if occupancy[i] > TINY else 0.0
+            by_row[i] = 0.0 < occupancy[i] <= TINY
+    else:                                  # no observation: h is the occupancy, e one factor for all
+        total = 0.0
+        for i in range(k):
+            total += occupancy[i]
+        for i in range(k):
+            h[i] = occupancy[i] / total
+            e[i] = 1.0 / total
     ends = np.empty(k)
     total_ends = 0.0
     for i in range(k):
-        e[i] /= z
-        h[i] = e[i] * occupancy[i]
-        ends[i] = e[i] * pred[i, 0]
+        ends[i] = pred[i, 0] / occupancy[i] * h[i] if by_row[i] else e[i] * pred[i, 0]
         total_ends += ends[i]
     new = np.empty((k, dm))
     for j in range(k):
         s = 0.0
         for i in range(k):
             s += ends[i] * transmat[i, j]
-        for d in range(dm - 1):
-            new[j, d] = s * pmf[j, d] + e[j] * pred[j, d + 1]
+        if by_row[j]:
+            for d in range(dm - 1):
+                new[j, d] = s * pmf[j, d] + pred[j, d + 1] / occupancy[j] * h[j]
+        else:
+            for d in range(dm - 1):
+                new[j, d] = s * pmf[j, d] + e[j] * pred[j, d + 1]
         new[j, dm - 1] = s * pmf[j, dm - 1]
     if ends_at and total_ends > TINY:
         for i in range(k):

@@ -9,6 +9,7 @@ from hsmm_drake.weighting import (MECHANISMS, GeneralizedWeighting, GMMWeighting
                                   TimeWeighting, make_weighting)
 
 from helpers import left_right_hsmm, random_model, sample_points
+from probes import _fitted
 from literal import (densities, expanded_filter, gmm_literal, hmm_literal, hsmm_alpha_literal,
                      hsmm_occupancy_literal, normalize_rows, time_literal)
 
@@ -217,3 +218,48 @@ def test_positions_whose_quadratic_forms_overflow_still_give_weights(name):
         sd = np.sqrt(np.diagonal(model.covars_, axis1=1, axis2=2))
         q = np.sum(((np.array([1e160, -1e160]) / 1e160 - model.means_ / 1e160) / sd) ** 2, axis=1)
         assert H[0].argmax() == np.argmin(q)
+
+
+FITTED = _fitted()           # a model learned by EM (states of unequal, correlated covariances)
+far_walks = st.tuples(st.integers(0, 2**31 - 1), st.floats(100.0, 250.0), st.sampled_from(["occupancy", "paper"]),
+                      st.booleans())
+
+
+@settings(max_examples=40, deadline=None)
+@given(far_walks)
+def test_hsmm_weights_stay_a_distribution_on_long_walks_far_from_the_data(walk):
+    """|x| ~ 1e100-1e250 for 150 steps: the far-field stand-ins of the log-densities (about -1e300)
+    swallow the log-occupancies, and an unoccupied state nearer than every occupied one used to get
+    e = exp(700) / (a tiny normaliser) = inf, then inf x 0 = NaN (after some 10-70 steps)."""
+    seed, exponent, form, jumps = walk
+    rng = np.random.default_rng(seed)
+    model = FITTED if seed % 2 else left_right_hsmm(K=4, seed=seed % 7)
+    steps = rng.normal(size=(150, 2)) * 10.0 ** exponent
+    X = steps if jumps else np.cumsum(steps, axis=0)
+    for name in ("hsmm", "thsmm"):
+        H = make_weighting(name, model, form=form).run(X)
+        assert np.all(np.isfinite(H)) and np.all(H >= 0), (name, np.argwhere(~np.isfinite(H))[:1])
+        np.testing.assert_allclose(H.sum(axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("ends_at", [False, True])
+def test_hsmm_step_is_finite_where_occupancies_are_zero_or_subnormal(ends_at):
+    """The twins agree, stay finite and leave their input alone when x is explained only by an
+    unoccupied state, or by one whose occupancy is subnormal (1e-320), far (-2000 nats) from the rest."""
+    K, dm = 3, 5
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    pmf = np.full((K, dm), 1.0 / dm)
+    for occupancy_0 in (0.0, 1e-320):
+        pred = np.zeros((K, dm))
+        pred[0, 2], pred[1] = occupancy_0, 0.2
+        before = pred.copy()
+        for log_b in (np.array([0.0, -2000.0, -2000.0]), np.array([-1e300, -1.5e300, -np.inf]),
+                      np.array([-1e300, -np.inf, -np.inf])):
+            new_a, h_a = _kernels.hsmm_step(pred, log_b, A, pmf, ends_at)
+            new_b, h_b = _kernels.hsmm_step_numpy(pred, log_b, A, pmf, ends_at)
+            for new, h in ((new_a, h_a), (new_b, h_b)):
+                assert np.all(np.isfinite(new)) and np.all(np.isfinite(h)), (occupancy_0, log_b, h)
+                assert h.sum() == pytest.approx(1.0) and new.sum() == pytest.approx(1.0)
+            np.testing.assert_allclose(new_a, new_b, atol=1e-14)
+            np.testing.assert_allclose(h_a, h_b, atol=1e-14)
+            np.testing.assert_array_equal(pred, before)
