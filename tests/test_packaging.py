@@ -33,6 +33,51 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
+def outer_package_dirs() -> list[str]:
+    """The folders this interpreter imports packages from, for the inner environment to see too.
+
+    ``venv --system-site-packages`` made from a virtual environment's interpreter sees the *base*
+    interpreter's site-packages, not this environment's (where pydrake may be); PYTHONPATH, which
+    the subprocesses drop, may hold others. So every folder on sys.path except the ones holding an
+    hsmm_drake (the repository or a worktree: the inner environment must import the wheel's) is
+    handed over; the ones the inner interpreter already has are skipped by ``site.addsitedir``.
+    """
+    dirs = []
+    for entry in sys.path:
+        path = Path(entry or ".").resolve()
+        if entry and path.is_dir() and not (path / "hsmm_drake").exists() and str(path) not in dirs:
+            dirs.append(str(path))
+    return dirs
+
+
+def see_outer_packages(venv: Path, env: dict) -> None:
+    """A .pth file in the inner environment that adds :func:`outer_package_dirs` after its own
+    site-packages (so the wheel's hsmm_drake comes first; their own .pth files are processed)."""
+    python = venv / "bin" / "python"
+    purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                             capture_output=True, text=True, check=True, env=env).stdout.strip()
+    lines = [f"import site; site.addsitedir({d!r})" for d in outer_package_dirs()]
+    (Path(purelib) / "_hsmm_drake_test_outer_packages.pth").write_text("\n".join(lines) + "\n")
+
+
+def test_the_inner_environment_sees_the_outer_packages(tmp_path):
+    """However this interpreter was set up (system, virtual environment, PYTHONPATH), the inner
+    environment imports pydrake and numpy from where this one does, and hsmm_drake from itself."""
+    venv = tmp_path / "venv"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True, env=env)
+    see_outer_packages(venv, env)
+    import numpy
+    import pydrake
+
+    probe = "import numpy, pydrake; print(numpy.__file__); print(pydrake.__file__)"
+    done = subprocess.run([str(venv / "bin" / "python"), "-c", probe], capture_output=True, text=True, env=env,
+                          cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    seen = [str(Path(p).resolve()) for p in done.stdout.split()]
+    assert seen == [str(Path(numpy.__file__).resolve()), str(Path(pydrake.__file__).resolve())], done.stdout
+
+
 def test_wheel_installs_and_runs_a_wam_scene_outside_the_repository(tmp_path):
     source = tmp_path / "source"                     # build from a copy: no build/ left in the repository
     shutil.copytree(ROOT / "hsmm_drake", source / "hsmm_drake",
@@ -47,6 +92,7 @@ def test_wheel_installs_and_runs_a_wam_scene_outside_the_repository(tmp_path):
     (wheel,) = wheels.glob("hsmm_drake-*.whl")
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True, env=env)
+    see_outer_packages(venv, env)
     python = venv / "bin" / "python"
     subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--force-reinstall", "--no-index", "-q",
                     str(wheel)], check=True, env=env, cwd=tmp_path)
