@@ -23,6 +23,17 @@ matrix incl. rotor inertia):
                                                       / (b - a), 0, 1): between a and b of its velocity
                                                       limit a joint is braked, at b with all its effort
 
+Stalled against contact. The law knows nothing of the scene: a push can lodge the end effector
+against the table's edge or a button, where friction holds it against the bounded force F_max
+while the field keeps pulling it into the obstacle. When F has been saturated and the end
+effector slower than ``stall_speed`` for ``stall_time`` seconds, the controller takes the
+direction n = -F / |F| (the contact's reaction: it points out of the obstacle, within the
+friction cone around its normal) and first backs off along n at ``backoff_speed`` for
+``backoff_time``, then for ``slide_time`` follows the command without its component into the
+obstacle, u - min(0, u . n) n, so the field slides the end effector along the obstacle instead of
+pressing it there. The stall time is longer than a person's hold of the experiments (1.1-1.5 s);
+a hold longer than it is a stall too, and the arm then eases off the hand.
+
 With zero gains (``CompliantControllerConfig.gravity_compensation_only()``) the output is the
 gravity compensation alone: the arm floats and can be guided by hand (kinesthetic teaching).
 
@@ -47,6 +58,9 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from hsmm_drake import _validate
 from hsmm_drake.models import find_frame
 from hsmm_drake.systems._control_law import compliant_torque
+
+
+STALL_STATE_SIZE = 6
 
 
 @dataclass
@@ -81,6 +95,17 @@ class CompliantControllerConfig:
     """[a, b]: fractions of each joint's velocity limit between which the governor brakes it
     (at b with the joint's full effort, whatever the law asks); empty: no governor. A push of
     60 N drove joints to 3x their limits without it; a real WAM faults beyond its limits."""
+    stall_time: float = 2.0
+    """(s) F saturated and the end effector slower than ``stall_speed`` this long is a stall
+    against contact (module docstring); 0: no stall reaction."""
+    stall_speed: float = 0.01
+    """(m/s) below this the end effector makes no progress."""
+    backoff_speed: float = 0.05
+    """(m/s) of the back-off along the contact's reaction after a stall."""
+    backoff_time: float = 0.4
+    """(s) of the back-off (2 cm at the default speed)."""
+    slide_time: float = 3.0
+    """(s) after the back-off during which the command's component into the obstacle is removed."""
     compensate_gravity: bool = True
     """Add -tau_g(q) (switch off only to show what the compensation does)."""
     compensate_coriolis: bool = True
@@ -106,7 +131,8 @@ def check_controller_config(c: CompliantControllerConfig, n: int | None) -> None
     """Every gain finite and in range, every list of the right length (errors name the field;
     ``n`` None: the joint count is not known yet and per-joint lists are checked for values only)."""
     for name in ("virtual_mass", "velocity_gain", "max_acceleration", "max_force", "acceleration_filter_time",
-                 "orientation_stiffness", "orientation_damping", "posture_stiffness", "posture_damping"):
+                 "orientation_stiffness", "orientation_damping", "posture_stiffness", "posture_damping",
+                 "stall_time", "stall_speed", "backoff_speed", "backoff_time", "slide_time"):
         _validate.real(name, getattr(c, name), low=0.0)
     for name in ("compensate_gravity", "compensate_coriolis"):
         _validate.flag(name, getattr(c, name))
@@ -148,7 +174,8 @@ class CartesianCompliantController(LeafSystem):
         0: [u_n, a_f,n], the last command and filtered derivative;
         1: R_d (row-major 3 x 3), the orientation target (set at initialization);
         2: q_0, the posture target (set at initialization);
-        3: tau, the torque held until the next update.
+        3: tau, the torque held until the next update;
+        4: [stalled for (s), back-off left (s), slide left (s), n (3)], the stall reaction.
     Both events (initialization, periodic) compute the torque; :meth:`calc_torque` returns
     what an update at the context's inputs would store.
 
@@ -191,6 +218,7 @@ class CartesianCompliantController(LeafSystem):
         self._posture_target = self.DeclareDiscreteState(
             self._q0 if self._q0 is not None else controller_plant.GetDefaultPositions())
         self._torque_state = self.DeclareDiscreteState(controller_plant.num_actuators())
+        self._stall_state = self.DeclareDiscreteState(STALL_STATE_SIZE)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
 
@@ -333,28 +361,81 @@ class CartesianCompliantController(LeafSystem):
         discrete_state.set_value(self._command_memory, np.concatenate((u, np.zeros(3))))
         discrete_state.set_value(self._orientation_target, R_d)
         discrete_state.set_value(self._posture_target, q0)
+        discrete_state.set_value(self._stall_state, np.zeros(STALL_STATE_SIZE))
         discrete_state.set_value(self._torque_state,
                                  self._torque(kin, u, np.zeros(3), R_d, q0))
 
     def _update(self, context, discrete_state) -> None:
-        """Remember u_n and a_f,n; store the torque for the coming period."""
-        u = self._command_port.Eval(context)
+        """Remember u_n and a_f,n and the stall reaction; store the torque for the coming period."""
+        kin = self._kinematics.Eval(context)
+        u, stall = self._stall_reaction(kin, self._command_port.Eval(context),
+                                        context.get_discrete_state(self._command_memory).get_value(),
+                                        context.get_discrete_state(self._stall_state).get_value())
         a_f, a_ff = self._differentiate(
             u, context.get_discrete_state(self._command_memory).get_value())
         discrete_state.set_value(self._command_memory, np.concatenate((u, a_f)))
+        discrete_state.set_value(self._stall_state, stall)
         discrete_state.set_value(self._torque_state, self._torque(
-            self._kinematics.Eval(context), u, a_ff,
+            kin, u, a_ff,
             context.get_discrete_state(self._orientation_target).get_value(),
             context.get_discrete_state(self._posture_target).get_value()))
 
     def calc_torque(self, context) -> np.ndarray:
         """The torque an update at this context's state, inputs and memory would store."""
-        u = self._command_port.Eval(context)
-        _, a_ff = self._differentiate(
-            u, context.get_discrete_state(self._command_memory).get_value())
-        return self._torque(self._kinematics.Eval(context), u, a_ff,
+        kin = self._kinematics.Eval(context)
+        memory = context.get_discrete_state(self._command_memory).get_value()
+        u, _ = self._stall_reaction(kin, self._command_port.Eval(context), memory,
+                                    context.get_discrete_state(self._stall_state).get_value())
+        _, a_ff = self._differentiate(u, memory)
+        return self._torque(kin, u, a_ff,
                             context.get_discrete_state(self._orientation_target).get_value(),
                             context.get_discrete_state(self._posture_target).get_value())
+
+    def stall_state(self, context) -> np.ndarray:
+        """[stalled for (s), back-off left (s), slide left (s), n (3)] (module docstring)."""
+        return context.get_discrete_state(self._stall_state).get_value().copy()
+
+    def _stall_reaction(self, kin: _Kinematics, u, memory, stall):
+        """(the command the law follows, the new stall state): u itself, the back-off along n, or
+        u without its component into the obstacle (module docstring). Plain floats (a few
+        microseconds per update)."""
+        c = self._config
+        if not (c.stall_time > 0.0 and c.virtual_mass > 0.0):
+            return u, stall
+        h = self._h
+        stalled, backoff, slide, n0, n1, n2 = stall.tolist()
+        u0, u1, u2 = u.tolist()
+        if backoff > 0.0:                                   # backing off along n
+            s = c.backoff_speed
+            return np.array((s * n0, s * n1, s * n2)), np.array((0.0, backoff - h, slide, n0, n1, n2))
+        if slide > 0.0:                                     # slide along the obstacle: no push into it
+            into = u0 * n0 + u1 * n1 + u2 * n2
+            if into < 0.0:
+                u0, u1, u2 = u0 - into * n0, u1 - into * n1, u2 - into * n2
+                u = np.array((u0, u1, u2))
+            slide -= h
+        # F before its bound, as the law computes it from the command it follows
+        p0, p1, p2, a0, a1, a2 = memory.tolist()
+        beta, inv_h = self._beta, self._inv_h
+        a0 += beta * ((u0 - p0) * inv_h - a0)
+        a1 += beta * ((u1 - p1) * inv_h - a1)
+        a2 += beta * ((u2 - p2) * inv_h - a2)
+        norm_a = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        if norm_a > c.max_acceleration:
+            k = c.max_acceleration / norm_a
+            a0, a1, a2 = a0 * k, a1 * k, a2 * k
+        V0, V1, V2 = kin.ee_velocity.tolist()
+        m, k_v = c.virtual_mass, c.velocity_gain
+        f0, f1, f2 = m * (a0 + k_v * (u0 - V0)), m * (a1 + k_v * (u1 - V1)), m * (a2 + k_v * (u2 - V2))
+        force = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+        speed = math.sqrt(V0 * V0 + V1 * V1 + V2 * V2)
+        stalled = stalled + h if force > c.max_force and speed < c.stall_speed else 0.0
+        if stalled >= c.stall_time:                         # a stall: back off along the reaction
+            n0, n1, n2 = -f0 / force, -f1 / force, -f2 / force
+            s = c.backoff_speed
+            return (np.array((s * n0, s * n1, s * n2)),
+                    np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2)))
+        return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2))
 
     def _torque(self, kin: _Kinematics, u, a_ff, R_d, q0) -> np.ndarray:
         """The control law of the module docstring, saturated at the effort limits."""
