@@ -341,18 +341,18 @@ def test_a_stall_against_contact_backs_off_along_the_reaction_then_slides():
     dut, context = make_dut(plant, config, u=u)
     dut.ExecuteInitializationEvents(context)
     _advance_updates(dut, context, 0.4)
-    stalled, backoff, slide, *n = dut.stall_state(context)
+    stalled, backoff, slide, *n, count = dut.stall_state(context)
     assert stalled == pytest.approx(0.4, abs=2 * H) and backoff == 0.0 and slide == 0.0
     memory = context.get_discrete_state(0).get_value()
     np.testing.assert_allclose(memory[:3], u)               # not yet: the law follows the command
     _advance_updates(dut, context, 0.12)
-    stalled, backoff, slide, *n = dut.stall_state(context)
+    stalled, backoff, slide, *n, count = dut.stall_state(context)
     np.testing.assert_allclose(n, -u / np.linalg.norm(u), atol=1e-3)   # the reaction of F = m k_v u
-    assert backoff > 0.0 and slide == pytest.approx(0.2)
+    assert backoff > 0.0 and slide == pytest.approx(0.2) and count == 1
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3],
                                config.backoff_speed * np.array(n), atol=1e-12)
     _advance_updates(dut, context, 0.15)                    # the back-off is over: sliding
-    stalled, backoff, slide, *n = dut.stall_state(context)
+    stalled, backoff, slide, *n, count = dut.stall_state(context)
     assert backoff <= 0.0 and 0.0 < slide < 0.2
     # u is straight into the obstacle: nothing is left of it, and nothing saturates any more
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], 0.0, atol=1e-12)
@@ -360,7 +360,7 @@ def test_a_stall_against_contact_backs_off_along_the_reaction_then_slides():
     tangential = u + 0.1 * np.cross(u, [0.0, 1.0, 0.0])      # a command with a part along the obstacle
     dut.get_velocity_command_input_port().FixValue(context, tangential)
     context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
-    n = np.array(dut.stall_state(context)[3:])
+    n = np.array(dut.stall_state(context)[3:6])
     followed = context.get_discrete_state(0).get_value()[:3]
     assert followed @ n == pytest.approx(0.0, abs=1e-12)
     np.testing.assert_allclose(followed, tangential - (tangential @ n) * n, atol=1e-12)

@@ -60,7 +60,7 @@ from hsmm_drake.models import find_frame
 from hsmm_drake.systems._control_law import compliant_torque
 
 
-STALL_STATE_SIZE = 6
+STALL_STATE_SIZE = 7
 
 
 @dataclass
@@ -175,7 +175,8 @@ class CartesianCompliantController(LeafSystem):
         1: R_d (row-major 3 x 3), the orientation target (set at initialization);
         2: q_0, the posture target (set at initialization);
         3: tau, the torque held until the next update;
-        4: [stalled for (s), back-off left (s), slide left (s), n (3)], the stall reaction.
+        4: [stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far], the
+           stall reaction.
     Both events (initialization, periodic) compute the torque; :meth:`calc_torque` returns
     what an update at the context's inputs would store.
 
@@ -392,7 +393,8 @@ class CartesianCompliantController(LeafSystem):
                             context.get_discrete_state(self._posture_target).get_value())
 
     def stall_state(self, context) -> np.ndarray:
-        """[stalled for (s), back-off left (s), slide left (s), n (3)] (module docstring)."""
+        """[stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far] (module
+        docstring)."""
         return context.get_discrete_state(self._stall_state).get_value().copy()
 
     def _stall_reaction(self, kin: _Kinematics, u, memory, stall):
@@ -403,11 +405,11 @@ class CartesianCompliantController(LeafSystem):
         if not (c.stall_time > 0.0 and c.virtual_mass > 0.0):
             return u, stall
         h = self._h
-        stalled, backoff, slide, n0, n1, n2 = stall.tolist()
+        stalled, backoff, slide, n0, n1, n2, count = stall.tolist()
         u0, u1, u2 = u.tolist()
         if backoff > 0.0:                                   # backing off along n
             s = c.backoff_speed
-            return np.array((s * n0, s * n1, s * n2)), np.array((0.0, backoff - h, slide, n0, n1, n2))
+            return np.array((s * n0, s * n1, s * n2)), np.array((0.0, backoff - h, slide, n0, n1, n2, count))
         if slide > 0.0:                                     # slide along the obstacle: no push into it
             into = u0 * n0 + u1 * n1 + u2 * n2
             if into < 0.0:
@@ -434,8 +436,8 @@ class CartesianCompliantController(LeafSystem):
             n0, n1, n2 = -f0 / force, -f1 / force, -f2 / force
             s = c.backoff_speed
             return (np.array((s * n0, s * n1, s * n2)),
-                    np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2)))
-        return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2))
+                    np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2, count + 1.0)))
+        return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2, count))
 
     def _torque(self, kin: _Kinematics, u, a_ff, R_d, q0) -> np.ndarray:
         """The control law of the module docstring, saturated at the effort limits."""

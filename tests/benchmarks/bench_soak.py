@@ -165,6 +165,8 @@ def soak(skill: Skill, weighting: str, seconds: float, seed: int, buttons: bool 
         edges = np.flatnonzero(np.diff(np.concatenate(([0], (excess[:, j] & ~forced[:, j]).astype(int), [0]))))
         stretches += [[j + 1, float(t[a]), float((b - a) * h), float(ratio[a:b, j].max())]
                       for a, b in zip(edges[::2], edges[1::2])]
+    controller = station.GetSubsystemByName("controller")
+    backoffs = int(controller.stall_state(station.GetMutableSubsystemContext(controller, station_context))[6])
     distance = float(np.linalg.norm(tip[-1] - skill.goal))
     at_goal = np.linalg.norm(tip - skill.goal, axis=1) < RETURNED
     away = np.flatnonzero(~at_goal)
@@ -188,6 +190,7 @@ def soak(skill: Skill, weighting: str, seconds: float, seed: int, buttons: bool 
         "return_time_s": float(max(back_at - last_end, 0.0)),
         "touching_at_end": [] if distance < RETURNED else touching(station, diagram.GetSubsystemContext(station, context)),
         "rest_after_last_perturbation": float(seconds - last_end),
+        "backoffs": backoffs,                          # stalls against contact the controller backed off from
         "simulated_s": float(end),
         "real_time_factor": seconds / wall,            # of the first ``seconds``
     }
@@ -204,14 +207,16 @@ def parse_seeds(text: str) -> list[int]:
 
 def print_runs(results: list[dict]) -> None:
     print(f"{'weighting':9s} {'seed':>4s} {'pert':>4s} {'finite':>6s} {'v/vmax':>6s} {'unforc':>6s} {'tau/max':>7s} "
-          f"{'hold F':>6s} {'F>0.1s':>6s} {'over s':>6s} {'forced':>6s} {'run ms':>6s} {'goal d':>8s} {'back s':>6s} {'RTF':>4s}  "
+          f"{'hold F':>6s} {'F>0.1s':>6s} {'over s':>6s} {'forced':>6s} {'run ms':>6s} {'goal d':>8s} {'back s':>6s} {'RTF':>4s} "
+          f"{'stalls':>6s}  "
           f"touching at the end")
     for r in results:
         print(f"{r['weighting']:9s} {r['seed']:4d} {r['perturbations']:4d} {str(r['finite']):>6s} "
               f"{r['max_speed_ratio']:6.2f} {r['max_speed_ratio_unforced']:6.2f} {r['max_torque_ratio']:7.2f} "
               f"{r['hold_force_max']:6.1f} {r['hold_force_after_grab_max']:6.1f} {r['over_limit_s']:6.3f} "
               f"{r['over_limit_forced_s']:6.3f} {r['longest_over_limit_s'] * 1e3:6.0f} "
-              f"{r['goal_distance_end'] * 1e3:6.1f}mm {r['return_time_s']:6.1f} {r['real_time_factor']:4.1f}  "
+              f"{r['goal_distance_end'] * 1e3:6.1f}mm {r['return_time_s']:6.1f} {r['real_time_factor']:4.1f} "
+              f"{r.get('backoffs', 0):6d}  "
               f"{', '.join(r['touching_at_end'])}")
 
 
