@@ -331,39 +331,33 @@ def _advance_updates(dut, context, seconds):
         context.SetTime(context.get_time() + H)
 
 
-def test_a_stall_against_contact_backs_off_along_the_reaction_then_slides():
+def test_a_stall_against_contact_backs_off_along_the_reaction_then_climbs():
     """The arm at rest (as if lodged) under a command that saturates F: after stall_time it backs
-    off along -F / |F| at backoff_speed, then drops the command's component into the obstacle;
-    a shorter stall (a hold) changes nothing."""
+    off along -F / |F| and up at backoff_speed, then climbs while the command still points into
+    the obstacle, and follows it again once it points away; a shorter stall (a hold) changes nothing."""
     plant = make_arm_plant()
     config = CompliantControllerConfig(stall_time=0.5, backoff_time=0.1, slide_time=0.2)
     u = np.array([0.3, 0.0, -0.2])                          # m k_v |u| = 27 N > 21 N, the arm does not move
     dut, context = make_dut(plant, config, u=u)
     dut.ExecuteInitializationEvents(context)
     _advance_updates(dut, context, 0.4)
-    stalled, backoff, slide, *n, count = dut.stall_state(context)
-    assert stalled == pytest.approx(0.4, abs=2 * H) and backoff == 0.0 and slide == 0.0
-    memory = context.get_discrete_state(0).get_value()
-    np.testing.assert_allclose(memory[:3], u)               # not yet: the law follows the command
+    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
+    assert stalled == pytest.approx(0.4, abs=2 * H) and backoff == 0.0 and slide == 0.0 and count == 0
+    np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], u)   # the law follows u
     _advance_updates(dut, context, 0.12)
-    stalled, backoff, slide, *n, count = dut.stall_state(context)
+    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
     np.testing.assert_allclose(n, -u / np.linalg.norm(u), atol=1e-3)   # the reaction of F = m k_v u
     assert backoff > 0.0 and slide == pytest.approx(0.2) and count == 1
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3],
-                               config.backoff_speed * np.array(n), atol=1e-12)
-    _advance_updates(dut, context, 0.15)                    # the back-off is over: sliding
-    stalled, backoff, slide, *n, count = dut.stall_state(context)
-    assert backoff <= 0.0 and 0.0 < slide < 0.2
-    # u is straight into the obstacle: nothing is left of it, and nothing saturates any more
-    np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], 0.0, atol=1e-12)
-    assert stalled == 0.0
-    tangential = u + 0.1 * np.cross(u, [0.0, 1.0, 0.0])      # a command with a part along the obstacle
-    dut.get_velocity_command_input_port().FixValue(context, tangential)
+                               config.backoff_speed * (np.array(n) + [0.0, 0.0, 1.0]), atol=1e-12)
+    _advance_updates(dut, context, 0.15)                    # the back-off is over: u still points into it
+    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
+    assert backoff <= 0.0 and 0.0 < slide < 0.2 and stalled == 0.0
+    np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], [0.0, 0.0, config.climb_speed])
+    away = -0.05 * u                                        # a command away from the obstacle is followed
+    dut.get_velocity_command_input_port().FixValue(context, away)
     context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
-    n = np.array(dut.stall_state(context)[3:6])
-    followed = context.get_discrete_state(0).get_value()[:3]
-    assert followed @ n == pytest.approx(0.0, abs=1e-12)
-    np.testing.assert_allclose(followed, tangential - (tangential @ n) * n, atol=1e-12)
+    np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], away, atol=1e-12)
 
     held = CompliantControllerConfig()                      # the default: 2 s, longer than the 1.1-1.5 s holds
     dut, context = make_dut(plant, held, u=u)

@@ -28,11 +28,12 @@ against the table's edge or a button, where friction holds it against the bounde
 while the field keeps pulling it into the obstacle. When F has been saturated and the end
 effector slower than ``stall_speed`` for ``stall_time`` seconds, the controller takes the
 direction n = -F / |F| (the contact's reaction: it points out of the obstacle, within the
-friction cone around its normal) and first backs off along n at ``backoff_speed`` for
-``backoff_time``, then for ``slide_time`` follows the command without its component into the
-obstacle, u - min(0, u . n) n, so the field slides the end effector along the obstacle instead of
-pressing it there. The stall time is longer than a person's hold of the experiments (1.1-1.5 s);
-a hold longer than it is a stall too, and the arm then eases off the hand.
+friction cone around its normal) and backs off along n and upwards (against gravity: a table
+scene's obstacles lie below its free space) at ``backoff_speed`` for ``backoff_time``; then, for
+``slide_time``, while the command still points into the obstacle (u . n < 0, or into the one met
+before during the same recovery) it climbs at ``climb_speed`` instead, and follows the command as
+soon as that points away. The stall time is longer than a person's hold of the experiments
+(1.1-1.5 s); a hold longer than it is a stall too, and the arm then eases off the hand.
 
 With zero gains (``CompliantControllerConfig.gravity_compensation_only()``) the output is the
 gravity compensation alone: the arm floats and can be guided by hand (kinesthetic teaching).
@@ -60,7 +61,7 @@ from hsmm_drake.models import find_frame
 from hsmm_drake.systems._control_law import compliant_torque
 
 
-STALL_STATE_SIZE = 7
+STALL_STATE_SIZE = 10
 
 
 @dataclass
@@ -105,7 +106,11 @@ class CompliantControllerConfig:
     backoff_time: float = 0.4
     """(s) of the back-off (2 cm at the default speed)."""
     slide_time: float = 3.0
-    """(s) after the back-off during which the command's component into the obstacle is removed."""
+    """(s) after the back-off during which a command into the obstacle is replaced by a climb."""
+    climb_speed: float = 0.05
+    """(m/s) upwards (world z, against gravity) in place of a command into the obstacle: a table
+    scene's obstacles lie below its free space, and a field pointing straight into one has
+    nothing to slide along."""
     compensate_gravity: bool = True
     """Add -tau_g(q) (switch off only to show what the compensation does)."""
     compensate_coriolis: bool = True
@@ -132,7 +137,7 @@ def check_controller_config(c: CompliantControllerConfig, n: int | None) -> None
     ``n`` None: the joint count is not known yet and per-joint lists are checked for values only)."""
     for name in ("virtual_mass", "velocity_gain", "max_acceleration", "max_force", "acceleration_filter_time",
                  "orientation_stiffness", "orientation_damping", "posture_stiffness", "posture_damping",
-                 "stall_time", "stall_speed", "backoff_speed", "backoff_time", "slide_time"):
+                 "stall_time", "stall_speed", "backoff_speed", "backoff_time", "slide_time", "climb_speed"):
         _validate.real(name, getattr(c, name), low=0.0)
     for name in ("compensate_gravity", "compensate_coriolis"):
         _validate.flag(name, getattr(c, name))
@@ -175,8 +180,8 @@ class CartesianCompliantController(LeafSystem):
         1: R_d (row-major 3 x 3), the orientation target (set at initialization);
         2: q_0, the posture target (set at initialization);
         3: tau, the torque held until the next update;
-        4: [stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far], the
-           stall reaction.
+        4: [stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far, m (3)],
+           the stall reaction (m: the reaction of the obstacle met before, during a recovery).
     Both events (initialization, periodic) compute the torque; :meth:`calc_torque` returns
     what an update at the context's inputs would store.
 
@@ -393,27 +398,27 @@ class CartesianCompliantController(LeafSystem):
                             context.get_discrete_state(self._posture_target).get_value())
 
     def stall_state(self, context) -> np.ndarray:
-        """[stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far] (module
-        docstring)."""
+        """[stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far, m (3)]
+        (module docstring)."""
         return context.get_discrete_state(self._stall_state).get_value().copy()
 
     def _stall_reaction(self, kin: _Kinematics, u, memory, stall):
         """(the command the law follows, the new stall state): u itself, the back-off along n, or
-        u without its component into the obstacle (module docstring). Plain floats (a few
+        u without its components into the obstacles met (module docstring). Plain floats (a few
         microseconds per update)."""
         c = self._config
         if not (c.stall_time > 0.0 and c.virtual_mass > 0.0):
             return u, stall
         h = self._h
-        stalled, backoff, slide, n0, n1, n2, count = stall.tolist()
-        u0, u1, u2 = u.tolist()
-        if backoff > 0.0:                                   # backing off along n
+        stalled, backoff, slide, n0, n1, n2, count, m0, m1, m2 = stall.tolist()
+        if backoff > 0.0:                                   # backing off along n, and up
             s = c.backoff_speed
-            return np.array((s * n0, s * n1, s * n2)), np.array((0.0, backoff - h, slide, n0, n1, n2, count))
-        if slide > 0.0:                                     # slide along the obstacle: no push into it
-            into = u0 * n0 + u1 * n1 + u2 * n2
-            if into < 0.0:
-                u0, u1, u2 = u0 - into * n0, u1 - into * n1, u2 - into * n2
+            return (np.array((s * n0, s * n1, s * (n2 + 1.0))),
+                    np.array((0.0, backoff - h, slide, n0, n1, n2, count, m0, m1, m2)))
+        u0, u1, u2 = u.tolist()
+        if slide > 0.0:                                     # climb while the field still points into it
+            if u0 * n0 + u1 * n1 + u2 * n2 < 0.0 or u0 * m0 + u1 * m1 + u2 * m2 < 0.0:
+                u0, u1, u2 = 0.0, 0.0, c.climb_speed
                 u = np.array((u0, u1, u2))
             slide -= h
         # F before its bound, as the law computes it from the command it follows
@@ -433,11 +438,15 @@ class CartesianCompliantController(LeafSystem):
         speed = math.sqrt(V0 * V0 + V1 * V1 + V2 * V2)
         stalled = stalled + h if force > c.max_force and speed < c.stall_speed else 0.0
         if stalled >= c.stall_time:                         # a stall: back off along the reaction
+            if slide > 0.0:                                 # still beside the last obstacle: keep it too
+                m0, m1, m2 = n0, n1, n2
+            else:
+                m0 = m1 = m2 = 0.0
             n0, n1, n2 = -f0 / force, -f1 / force, -f2 / force
             s = c.backoff_speed
             return (np.array((s * n0, s * n1, s * n2)),
-                    np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2, count + 1.0)))
-        return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2, count))
+                    np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2, count + 1.0, m0, m1, m2)))
+        return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2, count, m0, m1, m2))
 
     def _torque(self, kin: _Kinematics, u, a_ff, R_d, q0) -> np.ndarray:
         """The control law of the module docstring, saturated at the effort limits."""
