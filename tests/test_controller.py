@@ -358,6 +358,11 @@ def test_a_stall_against_contact_backs_off_along_the_reaction_then_climbs():
     dut.get_velocity_command_input_port().FixValue(context, away)
     context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], away, atol=1e-12)
+    dut.get_velocity_command_input_port().FixValue(context, u)
+    _advance_updates(dut, context, 0.2)                     # the recovery is over: u again, and a new count
+    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
+    assert slide == 0.0 and backoff <= 0.0 and 0.0 < stalled < 0.2 and count == 1
+    np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], u)
 
     held = CompliantControllerConfig()                      # the default: 2 s, longer than the 1.1-1.5 s holds
     dut, context = make_dut(plant, held, u=u)

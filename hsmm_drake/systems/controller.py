@@ -278,6 +278,7 @@ class CartesianCompliantController(LeafSystem):
                                 c.posture_stiffness, c.posture_damping,
                                 float(use_orientation), float(self._use_null_space)] + governor)
         self._no_mass_matrix = np.eye(n)
+        self._stall_reaction_on = c.stall_time > 0.0 and c.virtual_mass > 0.0
 
     # --------------------------------------------------------------- ports
 
@@ -380,7 +381,8 @@ class CartesianCompliantController(LeafSystem):
         a_f, a_ff = self._differentiate(
             u, context.get_discrete_state(self._command_memory).get_value())
         discrete_state.set_value(self._command_memory, np.concatenate((u, a_f)))
-        discrete_state.set_value(self._stall_state, stall)
+        if stall is not None:
+            discrete_state.set_value(self._stall_state, stall)
         discrete_state.set_value(self._torque_state, self._torque(
             kin, u, a_ff,
             context.get_discrete_state(self._orientation_target).get_value(),
@@ -403,12 +405,12 @@ class CartesianCompliantController(LeafSystem):
         return context.get_discrete_state(self._stall_state).get_value().copy()
 
     def _stall_reaction(self, kin: _Kinematics, u, memory, stall):
-        """(the command the law follows, the new stall state): u itself, the back-off along n, or
-        u without its components into the obstacles met (module docstring). Plain floats (a few
+        """(the command the law follows, the new stall state or None when it is unchanged): u
+        itself, the back-off along n and up, or the climb (module docstring). Plain floats (a few
         microseconds per update)."""
         c = self._config
-        if not (c.stall_time > 0.0 and c.virtual_mass > 0.0):
-            return u, stall
+        if not self._stall_reaction_on:
+            return u, None
         h = self._h
         stalled, backoff, slide, n0, n1, n2, count, m0, m1, m2 = stall.tolist()
         if backoff > 0.0:                                   # backing off along n, and up
@@ -436,7 +438,12 @@ class CartesianCompliantController(LeafSystem):
         f0, f1, f2 = m * (a0 + k_v * (u0 - V0)), m * (a1 + k_v * (u1 - V1)), m * (a2 + k_v * (u2 - V2))
         force = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
         speed = math.sqrt(V0 * V0 + V1 * V1 + V2 * V2)
-        stalled = stalled + h if force > c.max_force and speed < c.stall_speed else 0.0
+        if not (force > c.max_force and speed < c.stall_speed):
+            if stalled == 0.0 and stall[2] == 0.0:
+                return u, None                              # the common case: nothing to remember
+            stalled = 0.0
+        else:
+            stalled += h
         if stalled >= c.stall_time:                         # a stall: back off along the reaction
             if slide > 0.0:                                 # still beside the last obstacle: keep it too
                 m0, m1, m2 = n0, n1, n2
@@ -444,7 +451,7 @@ class CartesianCompliantController(LeafSystem):
                 m0 = m1 = m2 = 0.0
             n0, n1, n2 = -f0 / force, -f1 / force, -f2 / force
             s = c.backoff_speed
-            return (np.array((s * n0, s * n1, s * n2)),
+            return (np.array((s * n0, s * n1, s * n2)),        # (upwards from the next update on)
                     np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2, count + 1.0, m0, m1, m2)))
         return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2, count, m0, m1, m2))
 
