@@ -25,10 +25,10 @@ matrix incl. rotor inertia):
 
 Stalled against contact. The law knows nothing of the scene: a push can lodge the end effector
 against the table's edge or a button, where friction holds it against the bounded force F_max
-while the field keeps pulling it into the obstacle. When F has been saturated and the end
-effector slower than ``stall_speed`` for ``stall_time`` seconds, the controller takes the
-direction n = -F / |F| (the contact's reaction: it points out of the obstacle, within the
-friction cone around its normal) and backs off along n and upwards (against gravity: a table
+while the field keeps pulling it into the obstacle. When |F| (before its bound) has exceeded
+``stall_force`` and the end effector been slower than ``stall_speed`` for ``stall_time``
+seconds, the controller takes the direction n = -F / |F| (the contact's reaction: it points out
+of the obstacle, within the friction cone around its normal) and backs off along n and upwards (against gravity: a table
 scene's obstacles lie below its free space) at ``backoff_speed`` for ``backoff_time``; then, for
 ``slide_time``, while the command still points into the obstacle (u . n < 0, or into the one met
 before during the same recovery) it climbs at ``climb_speed`` instead, and follows the command as
@@ -101,6 +101,9 @@ class CompliantControllerConfig:
     against contact (module docstring); 0: no stall reaction."""
     stall_speed: float = 0.01
     """(m/s) below this the end effector makes no progress."""
+    stall_force: float = 10.0
+    """(N) a force command above this with no progress is a stall (friction can hold the end
+    effector against less than ``max_force``: 15 N on a button's cap in the soak)."""
     backoff_speed: float = 0.05
     """(m/s) of the back-off along the contact's reaction after a stall."""
     backoff_time: float = 0.4
@@ -137,7 +140,7 @@ def check_controller_config(c: CompliantControllerConfig, n: int | None) -> None
     ``n`` None: the joint count is not known yet and per-joint lists are checked for values only)."""
     for name in ("virtual_mass", "velocity_gain", "max_acceleration", "max_force", "acceleration_filter_time",
                  "orientation_stiffness", "orientation_damping", "posture_stiffness", "posture_damping",
-                 "stall_time", "stall_speed", "backoff_speed", "backoff_time", "slide_time", "climb_speed"):
+                 "stall_time", "stall_speed", "stall_force", "backoff_speed", "backoff_time", "slide_time", "climb_speed"):
         _validate.real(name, getattr(c, name), low=0.0)
     for name in ("compensate_gravity", "compensate_coriolis"):
         _validate.flag(name, getattr(c, name))
@@ -438,7 +441,7 @@ class CartesianCompliantController(LeafSystem):
         f0, f1, f2 = m * (a0 + k_v * (u0 - V0)), m * (a1 + k_v * (u1 - V1)), m * (a2 + k_v * (u2 - V2))
         force = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
         speed = math.sqrt(V0 * V0 + V1 * V1 + V2 * V2)
-        if not (force > c.max_force and speed < c.stall_speed):
+        if not (force > c.stall_force and speed < c.stall_speed):
             if stalled == 0.0 and stall[2] == 0.0:
                 return u, None                              # the common case: nothing to remember
             stalled = 0.0
