@@ -28,8 +28,9 @@ against the table's edge or a button, where friction holds it against the bounde
 while the field keeps pulling it into the obstacle. When |F| (before its bound) has exceeded
 ``stall_force`` and the end effector been slower than ``stall_speed`` for ``stall_time``
 seconds, the controller takes the direction n = -F / |F| (the contact's reaction: it points out
-of the obstacle, within the friction cone around its normal) and backs off along n and upwards (against gravity: a table
-scene's obstacles lie below its free space) at ``backoff_speed`` for ``backoff_time``; then, for
+of the obstacle, within the friction cone around its normal) and backs off along n and upwards
+(against gravity: a table scene's obstacles lie below its free space) at ``backoff_speed`` for
+``backoff_time``; then, for
 ``slide_time``, while the command still points into the obstacle (u . n < 0, or into the one met
 before during the same recovery) it climbs at ``climb_speed`` instead, and follows the command as
 soon as that points away. The stall time is longer than a person's hold of the experiments
