@@ -14,7 +14,7 @@ import pkgutil
 import sys
 from importlib.metadata import entry_points
 
-from ._common import Command
+from ._common import Command, OneLineParser
 
 __all__ = ["Command", "build_parser", "commands", "main"]
 
@@ -38,7 +38,7 @@ def commands() -> dict[str, Command]:
 def build_parser() -> argparse.ArgumentParser:
     # allow_abbrev=False: an option is spelled out in full, so that "fit --out DIR" is refused
     # instead of being read as "--output DIR" (fit writes a file, not a folder).
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="hsmm-drake", allow_abbrev=False,
         description="Robot skills as blends of stable linear systems weighted by HSMM-family filters "
                     "(Calinon et al., IROS 2011), on Drake.")
@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     """Runs a subcommand; returns its exit status (0 on success)."""
     args = build_parser().parse_args(argv)
     try:
+        if args._command.check is not None:
+            args._command.check(args)          # every option, before any work starts
         return int(args._command.run(args) or 0)
     except (ValueError, FileNotFoundError) as err:       # bad input: say what, without a traceback
         if getattr(args, "verbose", False):

@@ -27,7 +27,8 @@ import time
 from pathlib import Path
 
 from ..progress import say
-from ._common import WEIGHTING_HELP, Command, add_common, add_robot, check_model_robot, setup_logging, weighting_argument
+from ._common import (TASK_DIMS, WEIGHTING_HELP, Command, add_common, add_robot, check_common, check_model_file,
+                      check_model_robot, check_real, setup_logging, weighting_argument)
 
 
 def add_arguments(parser) -> None:
@@ -38,6 +39,10 @@ def add_arguments(parser) -> None:
     add_robot(parser)
     parser.add_argument("--port", type=int, default=None,
                         help="Meshcat's port (default: the first free one from 7000)")
+    parser.add_argument("--host", default=None, metavar="HOST",
+                        help="the interface the page listens on (default: 127.0.0.1, this machine only). "
+                             "0.0.0.0 or '*' exposes it to the network: anyone who reaches it can push, "
+                             "hold, switch and stop the robot")
     choice = parser.add_mutually_exclusive_group()
     choice.add_argument("--weighting", "-w", type=weighting_argument, default=None, metavar="W",
                         help=f"the weighting to start with: {WEIGHTING_HELP} (default: the task's own, "
@@ -59,27 +64,38 @@ def add_arguments(parser) -> None:
                              "episode's melody is written to a WAV file in --out), on, off")
 
 
-def run(args) -> int:
-    from ..io import load_model
-    from ..live.session import LiveSession, learn_skill
-    from ..skill import Skill
+def check(args) -> None:
+    from ..live.session import check_host
 
-    setup_logging(args.verbose)
+    check_common(args)
     if args.time is not None and not 0.0 <= args.time <= 1.0:
         raise ValueError(f"--time must lie in [0, 1], got {args.time}")
     if args.port is not None and not 1024 <= args.port <= 65535:
         raise ValueError(f"--port must be in 1024..65535, got {args.port}")
-    if args.duration is not None and not args.duration > 0:
-        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+    check_real("--duration", args.duration, low=0.0, low_open=True)
+    check_real("--realtime-rate", args.realtime_rate, low=0.0)
+    if args.host is not None:
+        try:
+            check_host(args.host)
+        except ValueError:
+            raise ValueError(f"--host must be a host name or an IP address such as 127.0.0.1 or 0.0.0.0, "
+                             f"got {args.host!r}") from None
+    if args.model is not None:
+        check_model_file("--model", args.model, args.task, TASK_DIMS[args.task])
+
+
+def run(args) -> int:
+    from ..live.session import LiveSession, is_loopback, learn_skill
+    from ..recording import LOOPBACK
+    from ..skill import Skill
+
+    setup_logging(args.verbose)
     args.out.mkdir(parents=True, exist_ok=True)
     sound = {"auto": None, "on": True, "off": False}[args.sound]
     if args.teach:
         return _teach(args, sound)
     if args.model is not None:
         skill = Skill.load(args.model)
-        written_for = load_model(args.model)[2].get("task")
-        if written_for not in (None, args.task):
-            raise ValueError(f"{args.model} holds a skill of the {written_for} task, not of the {args.task} task")
         if args.task != "s-shape":
             check_model_robot(args.model, args.robot)
         say(f"loaded {args.model}: K = {skill.n_states} states")
@@ -91,7 +107,11 @@ def run(args) -> int:
                           {"task": args.task, "robot": args.robot})
         say(f"learned K = {skill.n_states} states in {time.perf_counter() - t0:.1f} s; saved {path} "
             f"(next time: --model {path})")
-    session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port,
+    host = LOOPBACK if args.host is None else args.host
+    if not is_loopback(host):
+        say(f"warning: the page listens on {host!r}, not only on this machine: anyone who can reach this "
+            "machine can open it and push, hold, switch or stop the robot")
+    session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port, host=host,
                           realtime_rate=args.realtime_rate, out=args.out, log=say, sound=sound, robot=args.robot)
     session.start(wall_time=args.duration)
     try:
@@ -133,4 +153,4 @@ def _report(session) -> int:
 
 
 COMMAND = Command("live", "a live Meshcat session: hold, push and switch the weighting in the browser, in real time",
-                  add_arguments, run, description=__doc__)
+                  add_arguments, run, description=__doc__, check=check)

@@ -44,6 +44,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from ..mechanism import LABELS, WeightingChoice
+from ..recording import LOOPBACK
 from ..skill import Skill
 from .controls import MAX_FORCE, ControlPanel
 from .systems import KnobFilters, LiveHand, LivePoint, SwitchableWeighter, TaskClock
@@ -324,6 +325,25 @@ class Episode:
                 f"delay {self.delay:+.2f} s{extra}")
 
 
+def check_host(host) -> str:
+    """A host name or address for Meshcat to listen on ("*": every interface)."""
+    if not isinstance(host, str) or not host or not host.isprintable() or any(c in host for c in " /\t@"):
+        raise ValueError(f"host must be a host name or an IP address such as 127.0.0.1 or 0.0.0.0, got {host!r}")
+    return host
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is this machine only (127.0.0.0/8, ::1 or localhost)."""
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
 @dataclass
 class LiveStats:
     """What a session measured: simulated and wall-clock seconds spent advancing, and episodes."""
@@ -346,6 +366,9 @@ class LiveSession:
         choice: the weighting to start with (default :data:`DEFAULT_WEIGHTING`), or
         lam: the time-space knob's lam to start with the knob.
         port: the Meshcat port (default: Drake's, the first free from 7000).
+        host: the interface Meshcat listens on (default: :data:`LOOPBACK`, this machine only;
+            anyone who can open the page can push, hold, switch and stop the robot, so expose it,
+            e.g. with "0.0.0.0" or "*", only on purpose).
         realtime_rate: the pacing (1: real time; 0: as fast as the machine goes).
         out: folder for the melody's WAV files where there is no sound card (None: not written).
         log: called with one line per episode and event.
@@ -358,13 +381,14 @@ class LiveSession:
     def __init__(self, task: str, skill: Skill, choice: WeightingChoice | None = None, lam: float | None = None,
                  port: int | None = None, realtime_rate: float = 1.0, out: Path | None = None,
                  log: Callable[[str], None] | None = None, sound: bool | None = None, chunk: float = 0.1,
-                 keep_frames: int = 5000, robot: str = "wam"):
+                 keep_frames: int = 5000, robot: str = "wam", host: str = LOOPBACK):
         self.task = check_task(task)
         from ..station import get_arm
 
         get_arm(robot)                          # a clear error for an unknown arm
         self.robot = robot
         self.skill, self.choice, self.lam, self.port = skill, choice, lam, port
+        self.host = check_host(host)
         if not (np.isfinite(realtime_rate) and realtime_rate >= 0):
             raise ValueError(f"realtime_rate must be >= 0 (0: no pacing), got {realtime_rate}")
         if port is not None and not (isinstance(port, int) and 1024 <= port <= 65535):
@@ -465,7 +489,7 @@ class LiveSession:
             self.ready.set()
 
     def _open_meshcat(self) -> Meshcat:
-        params = MeshcatParams()
+        params = MeshcatParams(host=self.host)
         if self.port is not None:
             params.port = self.port
         try:
