@@ -66,7 +66,8 @@ def check(args) -> None:
     check_real("--dt", args.dt, low=0.0, low_open=True)
     if args.delimiter is not None and (args.delimiter == "" or args.delimiter in "0123456789.-+eE"):
         raise ValueError(f"--delimiter {args.delimiter!r} cannot separate numbers (give e.g. ',' or ';')")
-    check_int("--states", args.states, low=1, high=1000)
+    if args.states not in ("auto", "bic", "aic"):
+        check_int("--states", args.states, low=1, high=1000)
     check_real("--eps", args.eps, low=0.0, low_open=True)
 
 
