@@ -237,7 +237,8 @@ class Skill:
                 estimate = estimate_lyapunov_matrix(demos, velocities, goal)
                 report.update(violation_fraction=estimate.violation_fraction, lyapunov_exists=estimate.exists)
                 systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=goal,
-                                                    lyapunov=estimate.P, step=dt, formulation=formulation)
+                                                    lyapunov=estimate.P, step=dt, formulation=formulation,
+                                                    terminal_eps=terminal)
             else:
                 systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=inner + [goal],
                                                     capture_radius=capture * span, step=dt,

@@ -245,3 +245,16 @@ def _self_crossings(X) -> int:
         hit = (orient(a, b, c) != orient(a, b, d)) & (orient(c, d, a) != orient(c, d, b))
         count += int(hit.sum())
     return count
+
+
+def test_certified_skills_arrive_after_a_hold_too():
+    """The last system's faster margin holds for certified systems as well (the hook kept its
+    certificate and TIME was 1-5 % of the span short after a hold before)."""
+    demos, dt = make_shape("hook", n_demos=4, n_samples=100, dt=0.02)
+    skill = Skill.fit(demos, dt, 6, stability="certified", order=1)
+    assert skill.systems.certified
+    assert contraction_rates(skill.systems.A[-1:], skill.systems.lyapunov)[0] <= -3.0 / 2.0 * (1 - 1e-5)
+    T = skill.n_steps
+    for m in ("time", "thsmm"):
+        X, _ = skill.rollout(m, None, 3 * T, hold=[(T // 3, 2 * T // 3)])
+        assert np.linalg.norm(X[-1] - skill.goal) <= 0.01 * span(demos), m

@@ -104,9 +104,14 @@ def touching(station, context) -> list[str]:
     return sorted({f"{inspector.GetName(p.id_A)} / {inspector.GetName(p.id_B)}" for p in pairs})
 
 
-def soak(skill: Skill, weighting: str, seconds: float, seed: int, buttons: bool = True, settle: float = 20.0) -> dict:
+def soak(skill: Skill, weighting: str, seconds: float, seed: int, buttons: bool = True, settle: float = 20.0,
+         stall_time: float | None = None) -> dict:
     perturbations = random_perturbations(seconds, seed)
     scenario = TASK.scenario(perturbations) if buttons else WamScenario(perturbations=perturbations)
+    if stall_time is not None:                 # the stall reaction's delay (0: off), to compare with and without
+        import dataclasses
+
+        scenario.controller = dataclasses.replace(scenario.controller, stall_time=stall_time)
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_wam_station(scenario))
     policy = builder.AddNamedSystem("policy", skill.policy(WeightingChoice.parse(weighting).make(skill), sampled=True))
@@ -243,6 +248,8 @@ def main(argv=None):
                         help="the WAM on its table without the buttons (no contact impulses on the pusher)")
     parser.add_argument("--settle", type=float, default=20.0,
                         help="simulate up to this long after the minute for the arm to come back (default 20 s)")
+    parser.add_argument("--stall-time", type=float, default=None,
+                        help="the controller's stall_time (s; 0 turns the stall reaction off; default: the config's)")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
@@ -250,7 +257,7 @@ def main(argv=None):
         skill = Skill.load(args.model)
     else:
         skill = robot_task.learn(TASK)
-    results = [dict(soak(skill, w, args.seconds, seed, not args.no_buttons, args.settle), seed=seed)
+    results = [dict(soak(skill, w, args.seconds, seed, not args.no_buttons, args.settle, args.stall_time), seed=seed)
                for seed in parse_seeds(args.seeds) for w in args.weightings.split(",")]
     print(f"soak: {args.seconds:g} s of random pushes (10-60 N) and holds per weighting and seed, melody skill, "
           f"{'without' if args.no_buttons else 'with'} the buttons")
