@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from .learning import GaussianHSMM, select_n_states
+from .learning._em import TOL as HSMM_TOL
 from .learning.model_selection import CRITERIA
 from .learning.lyapunov import estimate_lyapunov_matrix
 from .learning.second_order import fit_second_order_systems, state_of
@@ -507,7 +508,7 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
     """The number of states after which reproducing the demonstrations stops improving.
 
     Candidates are tried in increasing order, each a skill with via-point systems learned from
-    every demonstration and scored by the time-aligned RMSE of its GMM, HSMM and tHSMM rollouts
+    every demonstration (EM to ten times the final tolerance: the search only ranks) and scored by the time-aligned RMSE of its GMM, HSMM and tHSMM rollouts
     from (at most five of) the demonstrations' starts. The search stops at the first candidate
     that improves on the best so far by less than 5 % (``AUTO_IMPROVEMENT``), or that would leave
     fewer than ``4 (D + 1)`` samples per state, and keeps the best.
@@ -516,6 +517,9 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
     if not candidates or candidates[0] < 1:
         raise ValueError(f"n_states candidates must be integers >= 1, got {candidates!r}")
     scored = _spread_subset(demos, AUTO_DEMOS)
+    # the search only ranks the candidates: EM to a looser tolerance, a tenth of the final one
+    search_hsmm = dict(options.get("hsmm_options") or {})
+    search_hsmm["tol"] = 10.0 * search_hsmm.get("tol", HSMM_TOL)
     samples = sum(len(x) for x in demos)
     per_state = 4 * (demos[0].shape[1] * options["order"] + 1)
     table, best = [], None
@@ -523,7 +527,7 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
         if best is not None and samples < per_state * k:
             break
         try:
-            skill = cls.fit(demos, dt, k, stability="via_points", **options)
+            skill = cls.fit(demos, dt, k, stability="via_points", **dict(options, hsmm_options=search_hsmm))
         except (ValueError, StableFitError) as err:
             table.append({"n_states": k, "error": str(err)})
             if best is None:
