@@ -80,6 +80,10 @@ def check(args) -> None:
         except ValueError:
             raise ValueError(f"--host must be a host name or an IP address such as 127.0.0.1 or 0.0.0.0, "
                              f"got {args.host!r}") from None
+    if args.teach and args.model is not None:
+        raise ValueError("give --teach or --model, not both")
+    if args.teach and args.task == "s-shape":
+        raise ValueError("teach mode is for the robot tasks (--task melody or railway)")
     if args.model is not None:
         check_model_file("--model", args.model, args.task, TASK_DIMS[args.task])
 
