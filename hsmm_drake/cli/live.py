@@ -117,30 +117,24 @@ def run(args) -> int:
             "machine can open it and push, hold, switch or stop the robot")
     session = LiveSession(args.task, skill, choice=args.weighting, lam=args.time, port=args.port, host=host,
                           realtime_rate=args.realtime_rate, out=args.out, log=say, sound=sound, robot=args.robot)
-    session.start(wall_time=args.duration)
-    try:
-        url = session.wait_ready(timeout=600)
-        say(f"open {url} in a browser (Controls at its top right); Ctrl-C or Stop to quit")
-        while session.is_running():
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        say("stopping")
-        session.request_stop()
-    return _report(session)
+    return _serve(session, args.duration, "Ctrl-C or Stop to quit")
 
 
 def _teach(args, sound) -> int:
     from ..live.teach import TeachSession
 
-    if args.model is not None:
-        raise ValueError("give --teach or --model, not both")
     session = TeachSession(args.task, robot=args.robot, out=args.out, choice=args.weighting, lam=args.time,
                            port=args.port, realtime_rate=args.realtime_rate, log=say, sound=sound)
-    session.start(wall_time=args.duration)
+    return _serve(session, args.duration, "guide the arm with the arrow keys, PageUp/PageDown and the hand "
+                                          "sliders; Record (C) / Stop record (X) twice or more, then Learn (L)")
+
+
+def _serve(session, duration, what: str) -> int:
+    """Start the session, say where its page is, run until it stops (or Ctrl-C), report."""
+    session.start(wall_time=duration)
     try:
         url = session.wait_ready(timeout=600)
-        say(f"open {url} in a browser (Controls at its top right): guide the arm with the arrow keys, "
-            "PageUp/PageDown and the hand sliders; Record (C) / Stop record (X) twice or more, then Learn (L)")
+        say(f"open {url} in a browser (Controls at its top right): {what}")
         while session.is_running():
             time.sleep(0.2)
     except KeyboardInterrupt:
