@@ -25,7 +25,6 @@ over their scale s, time over 1 / omega.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
