@@ -334,24 +334,25 @@ def _advance_updates(dut, context, seconds):
 def test_a_stall_against_contact_backs_off_along_the_reaction_then_climbs():
     """The arm at rest (as if lodged) under a command that saturates F: after stall_time it backs
     off along -F / |F| and up at backoff_speed, then climbs while the command still points into
-    the obstacle, and follows it again once it points away; a shorter stall (a hold) changes nothing."""
+    the obstacle, and follows it again once it points away, returning to it at max_acceleration
+    (not in a step, which loads a hand holding the arm); a shorter stall (a hold) changes nothing."""
     plant = make_arm_plant()
     config = CompliantControllerConfig(stall_time=0.5, backoff_time=0.1, slide_time=0.2)
     u = np.array([0.3, 0.0, -0.2])                          # m k_v |u| = 27 N > 21 N, the arm does not move
     dut, context = make_dut(plant, config, u=u)
     dut.ExecuteInitializationEvents(context)
     _advance_updates(dut, context, 0.4)
-    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
+    stalled, backoff, slide, *n, count, _, _, _, _ = dut.stall_state(context)
     assert stalled == pytest.approx(0.4, abs=2 * H) and backoff == 0.0 and slide == 0.0 and count == 0
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], u)   # the law follows u
     _advance_updates(dut, context, 0.12)
-    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
+    stalled, backoff, slide, *n, count, _, _, _, _ = dut.stall_state(context)
     np.testing.assert_allclose(n, -u / np.linalg.norm(u), atol=1e-3)   # the reaction of F = m k_v u
     assert backoff > 0.0 and slide == pytest.approx(0.2) and count == 1
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3],
                                config.backoff_speed * (np.array(n) + [0.0, 0.0, 1.0]), atol=1e-12)
     _advance_updates(dut, context, 0.15)                    # the back-off is over: u still points into it
-    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
+    stalled, backoff, slide, *n, count, _, _, _, _ = dut.stall_state(context)
     assert backoff <= 0.0 and 0.0 < slide < 0.2 and stalled == 0.0
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], [0.0, 0.0, config.climb_speed])
     away = -0.05 * u                                        # a command away from the obstacle is followed
@@ -359,9 +360,17 @@ def test_a_stall_against_contact_backs_off_along_the_reaction_then_climbs():
     context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], away, atol=1e-12)
     dut.get_velocity_command_input_port().FixValue(context, u)
-    _advance_updates(dut, context, 0.2)                     # the recovery is over: u again, and a new count
-    stalled, backoff, slide, *n, count, _, _, _ = dut.stall_state(context)
-    assert slide == 0.0 and backoff <= 0.0 and 0.0 < stalled < 0.2 and count == 1
+    followed = []                                           # the slide ends: back to u at max_acceleration
+    while dut.stall_state(context)[2] > 0.0 or dut.stall_state(context)[10] > 0.0:
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+        context.SetTime(context.get_time() + H)
+        followed.append(context.get_discrete_state(0).get_value()[:3].copy())
+    steps = np.linalg.norm(np.diff(followed, axis=0), axis=1)
+    assert steps.max() <= config.max_acceleration * H + 1e-12
+    np.testing.assert_allclose(followed[-1], u)
+    _advance_updates(dut, context, 0.05)                    # the recovery is over: u again, and a new count
+    stalled, backoff, slide, *n, count, _, _, _, release = dut.stall_state(context)
+    assert slide == 0.0 and backoff <= 0.0 and release == 0.0 and 0.0 < stalled < 0.2 and count == 1
     np.testing.assert_allclose(context.get_discrete_state(0).get_value()[:3], u)
 
     held = CompliantControllerConfig()                      # the default: 2 s, longer than the 1.1-1.5 s holds

@@ -33,7 +33,9 @@ of the obstacle, within the friction cone around its normal) and backs off along
 ``backoff_time``; then, for
 ``slide_time``, while the command still points into the obstacle (u . n < 0, or into the one met
 before during the same recovery) it climbs at ``climb_speed`` instead, and follows the command as
-soon as that points away. The stall time is longer than a person's hold of the experiments
+soon as that points away. When the slide ends, the command returns to the field's at
+``max_acceleration`` rather than in one step (a step into a hand that holds the arm loaded it with
+35 N where 30 N is the bound). The stall time is longer than a person's hold of the experiments
 (1.1-1.5 s); a hold longer than it is a stall too, and the arm then eases off the hand.
 
 With zero gains (``CompliantControllerConfig.gravity_compensation_only()``) the output is the
@@ -62,7 +64,7 @@ from hsmm_drake.models import find_frame
 from hsmm_drake.systems._control_law import compliant_torque
 
 
-STALL_STATE_SIZE = 10
+STALL_STATE_SIZE = 11
 
 
 @dataclass
@@ -184,7 +186,8 @@ class CartesianCompliantController(LeafSystem):
         1: R_d (row-major 3 x 3), the orientation target (set at initialization);
         2: q_0, the posture target (set at initialization);
         3: tau, the torque held until the next update;
-        4: the stall reaction, [stalled for (s), back-off left (s), slide left (s), n (3), back-offs, m (3)].
+        4: the stall reaction, [stalled for (s), back-off left (s), slide left (s), n (3), back-offs, m (3),
+           releasing].
 
     Both events (initialization, periodic) compute the torque; :meth:`calc_torque` returns
     what an update at the context's inputs would store.
@@ -404,8 +407,8 @@ class CartesianCompliantController(LeafSystem):
                             context.get_discrete_state(self._posture_target).get_value())
 
     def stall_state(self, context) -> np.ndarray:
-        """[stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far, m (3)]
-        (module docstring)."""
+        """[stalled for (s), back-off left (s), slide left (s), n (3), back-offs so far, m (3),
+        releasing (1 while the command returns to u after a slide)] (module docstring)."""
         return context.get_discrete_state(self._stall_state).get_value().copy()
 
     def _stall_reaction(self, kin: _Kinematics, u, memory, stall):
@@ -416,19 +419,29 @@ class CartesianCompliantController(LeafSystem):
         if not self._stall_reaction_on:
             return u, None
         h = self._h
-        stalled, backoff, slide, n0, n1, n2, count, m0, m1, m2 = stall.tolist()
+        stalled, backoff, slide, n0, n1, n2, count, m0, m1, m2, release = stall.tolist()
         if backoff > 0.0:                                   # backing off along n, and up
             s = c.backoff_speed
             return (np.array((s * n0, s * n1, s * (n2 + 1.0))),
-                    np.array((0.0, backoff - h, slide, n0, n1, n2, count, m0, m1, m2)))
+                    np.array((0.0, backoff - h, slide, n0, n1, n2, count, m0, m1, m2, release)))
         u0, u1, u2 = u.tolist()
+        p0, p1, p2, a0, a1, a2 = memory.tolist()
         if slide > 0.0:                                     # climb while the field still points into it
             if u0 * n0 + u1 * n1 + u2 * n2 < 0.0 or u0 * m0 + u1 * m1 + u2 * m2 < 0.0:
                 u0, u1, u2 = 0.0, 0.0, c.climb_speed
                 u = np.array((u0, u1, u2))
             slide -= h
+            release = 1.0 if slide <= 0.0 else release
+        elif release > 0.0:                                 # hand back to u at max_acceleration, not in a step
+            d0, d1, d2 = u0 - p0, u1 - p1, u2 - p2
+            gap, step = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), c.max_acceleration * h
+            if gap > step:
+                k = step / gap
+                u0, u1, u2 = p0 + k * d0, p1 + k * d1, p2 + k * d2
+                u = np.array((u0, u1, u2))
+            else:
+                release = 0.0
         # F before its bound, as the law computes it from the command it follows
-        p0, p1, p2, a0, a1, a2 = memory.tolist()
         beta, inv_h = self._beta, self._inv_h
         a0 += beta * ((u0 - p0) * inv_h - a0)
         a1 += beta * ((u1 - p1) * inv_h - a1)
@@ -443,7 +456,7 @@ class CartesianCompliantController(LeafSystem):
         force = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
         speed = math.sqrt(V0 * V0 + V1 * V1 + V2 * V2)
         if not (force > c.stall_force and speed < c.stall_speed):
-            if stalled == 0.0 and stall[2] == 0.0:
+            if stalled == 0.0 and stall[2] == 0.0 and stall[10] == release:
                 return u, None                              # the common case: nothing to remember
             stalled = 0.0
         else:
@@ -456,8 +469,8 @@ class CartesianCompliantController(LeafSystem):
             n0, n1, n2 = -f0 / force, -f1 / force, -f2 / force
             s = c.backoff_speed
             return (np.array((s * n0, s * n1, s * n2)),        # (upwards from the next update on)
-                    np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2, count + 1.0, m0, m1, m2)))
-        return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2, count, m0, m1, m2))
+                    np.array((0.0, c.backoff_time - h, c.slide_time, n0, n1, n2, count + 1.0, m0, m1, m2, 0.0)))
+        return u, np.array((stalled, 0.0, max(slide, 0.0), n0, n1, n2, count, m0, m1, m2, release))
 
     def _torque(self, kin: _Kinematics, u, a_ff, R_d, q0) -> np.ndarray:
         """The control law of the module docstring, saturated at the effort limits."""

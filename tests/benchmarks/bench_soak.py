@@ -190,6 +190,7 @@ def soak(skill: Skill, weighting: str, seconds: float, seed: int, buttons: bool 
         "max_torque_ratio": float((np.abs(tau) / effort).max()),
         "hold_force_max": float(force[in_hold].max()) if in_hold.any() else 0.0,
         "hold_force_after_grab_max": float(force[after_grab].max()) if after_grab.any() else 0.0,
+        "hold_force_max_at_s": float(t[in_hold][np.argmax(force[in_hold])]) if in_hold.any() else None,
         "goal_distance_end": distance,
         "returned": distance < RETURNED,
         "return_time_s": float(max(back_at - last_end, 0.0)),
