@@ -186,8 +186,7 @@ class CartesianCompliantController(LeafSystem):
         1: R_d (row-major 3 x 3), the orientation target (set at initialization);
         2: q_0, the posture target (set at initialization);
         3: tau, the torque held until the next update;
-        4: the stall reaction, [stalled for (s), back-off left (s), slide left (s), n (3), back-offs, m (3),
-           releasing].
+        4: the stall reaction, [stalled (s), back-off left (s), slide left (s), n (3), back-offs, m (3), releasing].
 
     Both events (initialization, periodic) compute the torque; :meth:`calc_torque` returns
     what an update at the context's inputs would store.
