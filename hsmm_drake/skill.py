@@ -4,7 +4,11 @@
 weighting mechanism (the paper's protocol), and K linear systems that make the movement arrive
 at the demonstrations' goal. ``skill.rollout(weighting, ...)`` reproduces the movement with a
 kinematic point, ``x_{n+1} = x_n + dt * sum_i h_i (A_i x_n + b_i)``, optionally held still over
-step intervals; it equals the Drake diagram weighter -> bank -> point step for step.
+step intervals; it equals the Drake diagram weighter -> bank -> point step for step. By default
+the state is (position, velocity) and the systems drive the acceleration (``order=2``, the
+paper's footnote 1; :mod:`hsmm_drake.learning.second_order`); ``order=1`` is the paper's
+position-only state, which the robot tasks use. What follows is written for the first order and
+holds on the full state at the second.
 
 Stability formulations (``stability=``):
 
@@ -34,9 +38,18 @@ Stability formulations (``stability=``):
     worse than the via-point systems' by more than ``auto_tolerance`` (25 %), or they do not
     follow the demonstrations: their rollouts travel less than 60 % of the demonstrated path
     (``MIN_TRAVEL_RATIO``; a closed shape, which starts at its goal, gives a certified skill that
-    stays put) while the via-point systems' do. Measured on the
-    30 LASA shapes (tests/benchmarks/bench_lasa.py), this keeps the certificate wherever it
-    costs little accuracy and gives it up where the data move away from the goal.
+    stays put) while the via-point systems' do. Arrival decides too (:meth:`Skill.arrival_check`:
+    GMM and HMM from the demonstrations' starts and from 8 displaced starts): certified systems
+    that do not arrive give way to via-point systems that do, and via-point systems that do not
+    arrive give way to certified ones that do if these are within ``auto_tolerance`` squared.
+    With ``n_states="auto"``, when neither arrives, the search's other candidates within
+    ``auto_tolerance`` of its best score are tried, best first, and the first that arrives is kept.
+    Measured on the 30 LASA shapes (tests/benchmarks/bench_lasa.py), this keeps the certificate
+    wherever it costs little accuracy and gives it up where the data move away from the goal.
+
+Both hand over to the last system within a capture radius of the goal (certified systems too:
+V's sublevel sets are invariant under any convex weights, so the handover keeps the proof, and
+the last system's faster margin makes the arrival quick).
 """
 
 from __future__ import annotations
@@ -55,7 +68,7 @@ from .learning import GaussianHSMM, select_n_states
 from .learning._em import TOL as HSMM_TOL
 from .learning.model_selection import CRITERIA
 from .learning.lyapunov import estimate_lyapunov_matrix
-from .learning.second_order import fit_second_order_systems, state_of
+from .learning.second_order import fit_second_order_systems, metric_frequency, state_of
 from .learning.stable_ds import LinearSystems, StableFitError, fit_stable_linear_systems
 from .weighting import DEFAULT_HSMM_FORM, HSMM_FORMS, Weighting, make_weighting
 
@@ -64,10 +77,16 @@ ORDERS = (1, 2)
 TIME_KERNELS = ("learned", "equal")
 ATTRACTORS = ("free", "segment_ends")
 AUTO_MECHANISMS = ("gmm", "hsmm", "thsmm")
+AUTO_STATE_MECHANISMS = ("time", "gmm", "hmm", "hsmm", "thsmm")
+"""The weightings whose reproduction scores a number of states for ``n_states="auto"``: all of them,
+so that K follows the data for every mechanism, not for one."""
 TERMINAL_RATE = 3.0
 """The last system contracts at least this many times per mean demonstration duration (1/s x s):
 a movement handed to it after a hold or a push still arrives within 1 % of the span by three
 times the movement's length. The other systems keep the slow common margin eps."""
+ARRIVAL_MECHANISMS = ("gmm", "hmm")
+"""The weightings ``stability="auto"`` checks for arrival: the ones that depend on the position
+(TIME, HSMM and tHSMM end on the last state whatever the systems)."""
 MIN_TRAVEL_RATIO = 0.6
 """``stability="auto"`` keeps the certificate only if its rollouts travel at least this fraction of
 the demonstrations' path length (median), or if the via-point systems' do not either."""
@@ -128,10 +147,10 @@ class Skill:
     @_single_threaded_blas
     def fit(cls, demos, dt: float, n_states: int | str = "auto", *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
-            form: str = DEFAULT_HSMM_FORM, order: int = 1, velocity_spread: float = 3.0,
+            form: str = DEFAULT_HSMM_FORM, order: int = 2, velocity_spread: float = 3.0,
             time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
-            candidates=None) -> "Skill":
+            candidates=None, omega: float | None = None) -> "Skill":
         """Learn a skill from demonstrations of any lengths.
 
         Args:
@@ -158,9 +177,10 @@ class Skill:
                 (position, velocity): the HSMM is learned on both, every weighting observes both
                 and the systems drive the acceleration
                 (:mod:`hsmm_drake.learning.second_order`). A point can then pass the same place
-                twice in opposite directions and follow the demonstrated speed. Measured
-                (tests/benchmarks/bench_lasa.py, 34 shapes): order 2 makes TIME and tHSMM more
-                accurate, GMM, HMM and HSMM less, so the default stays 1.
+                twice in opposite directions and follow the demonstrated speed. The default:
+                measured (tests/benchmarks/bench_lasa.py, 34 shapes, K chosen by "auto"), order
+                2 reproduces more accurately than order 1 under every weighting. The robot
+                tasks keep order 1 (the paper's experiments).
             velocity_spread: second order only: the weightings observe the velocity with this
                 many times the demonstrations' spread (:func:`spread_velocities`), since a
                 reproduction's speed departs from the demonstrated one more than its position.
@@ -173,6 +193,11 @@ class Skill:
             hsmm_options: extra keyword arguments of :class:`GaussianHSMM`.
             candidates: the numbers of states tried with ``n_states="auto"`` (default
                 :data:`AUTO_STATES`), ``"bic"`` or ``"aic"`` (default 2 to 12).
+            omega: second order only: the reference frequency (1/s) of the systems' metric
+                (:func:`hsmm_drake.learning.second_order.reference_metric`); None: the best of
+                ``OMEGA_FACTORS`` per mean duration by the constrained cost
+                (``fit_report["omega"]`` says which). The search over K fixes it at the first
+                candidate's choice.
 
         Returns:
             The skill; ``skill.fit_report`` says what was measured and chosen.
@@ -190,14 +215,18 @@ class Skill:
         duration = float(np.mean([len(x) for x in demos])) * dt
         eps = 0.4 / duration if eps is None else eps
         terminal = eps if terminal_rate is None else max(eps, _check_rate(terminal_rate) / duration)
-        report = {}
+        if omega is not None:
+            if order != 2:
+                raise ValueError("omega is the second-order metric's frequency: it needs order=2")
+            omega = _check_rate(omega, "omega")
+        report, warm = {}, None
         states = demos if order == 1 else [state_of(x, dt) for x in demos]
         if isinstance(n_states, str):
             if n_states == "auto":
                 options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
                                order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
-                               terminal_rate=terminal_rate, hsmm_options=hsmm_options)
-                n_states, table = _states_by_reproduction(
+                               terminal_rate=terminal_rate, hsmm_options=hsmm_options, omega=omega)
+                n_states, table, warm = _states_by_reproduction(
                     cls, demos, dt, AUTO_STATES if candidates is None else candidates, options)
                 report["n_states_table"] = table
             elif n_states in CRITERIA:
@@ -207,7 +236,7 @@ class Skill:
                                             for row in table]
             else:
                 raise ValueError(f"n_states must be an integer or one of auto, {', '.join(CRITERIA)}, got {n_states!r}")
-        hsmm = GaussianHSMM(n_states, **(hsmm_options or {})).fit(states)
+        hsmm = _fit_hsmm(n_states, hsmm_options, states, warm)
         velocities = [np.gradient(x, dt, axis=0) if len(x) > 1 else np.zeros_like(x) for x in states]
         weights = [hsmm.predict_proba(x) for x in states]
         observer = hsmm if order == 1 else spread_velocities(hsmm, velocity_spread)
@@ -230,7 +259,8 @@ class Skill:
                 certified = kind == "certified"
                 systems = fit_second_order_systems(
                     states, accelerations, weights, duration=duration, eps=eps, step=dt, formulation=formulation,
-                    target=goal if certified else inner + [goal], certified=certified, terminal_eps=terminal)
+                    target=goal if certified else inner + [goal], certified=certified, terminal_eps=terminal,
+                    omega=omega)
                 if not certified:
                     radius = capture * span * math.sqrt(systems.metric[0, 0])
                     systems = dataclasses.replace(systems, capture_radius=radius)
@@ -244,6 +274,10 @@ class Skill:
                 systems = fit_stable_linear_systems(demos, velocities, weights, eps=eps, target=inner + [goal],
                                                     capture_radius=capture * span, step=dt,
                                                     formulation=formulation, terminal_eps=terminal)
+            if kind == "certified":       # V's sublevel sets are invariant: the handover keeps the proof
+                position_block = systems.contraction_metric[:len(goal), :len(goal)]
+                radius = capture * span * math.sqrt(float(np.linalg.eigvalsh(position_block)[0]))
+                systems = dataclasses.replace(systems, capture_radius=radius)
             return cls(observer, systems, dt, start, n_steps, form, kind, demos, order=order,
                        time_centres=timing[0], time_widths=timing[1])
 
@@ -259,10 +293,29 @@ class Skill:
             follows = {kind: c["travel_ratio"] >= MIN_TRAVEL_RATIO for kind, c in checks.items()}
             keep = errors["certified"] <= auto_tolerance * errors["via_points"] and (
                 follows["certified"] or not follows["via_points"])
+            # a skill that follows and arrives beats one that does not, whatever the errors
+            arrives = {"via_points": candidates["via_points"].arrival_check(demos=_spread_subset(demos, AUTO_DEMOS))}
+            if arrives["via_points"]["arrived"] < arrives["via_points"]["of"] or keep:
+                arrives["certified"] = candidates["certified"].arrival_check(demos=_spread_subset(demos, AUTO_DEMOS))
+            good = {kind: follows[kind] and a["arrived"] == a["of"] for kind, a in arrives.items()}
+            report["arrives"] = {kind: a["arrived"] == a["of"] for kind, a in arrives.items()}
+            if keep and good["via_points"] and not good["certified"]:
+                keep = False
+            elif not keep and good.get("certified", False) and not good["via_points"]:
+                keep = errors["certified"] <= auto_tolerance ** 2 * errors["via_points"]
             skill = candidates["certified" if keep else "via_points"]
         report["chosen"] = skill.stability
-        report["seconds"] = time.perf_counter() - t0
+        if order == 2:
+            report["omega"] = metric_frequency(skill.systems.metric, skill.n_positions)
         skill.fit_report = report
+        if "n_states_table" in report and "arrives" in report and not report["arrives"].get(skill.stability, True):
+            # no formulation of this K both arrives and reproduces: another K of the search may
+            options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
+                           order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
+                           terminal_rate=terminal_rate, auto_tolerance=auto_tolerance, hsmm_options=hsmm_options,
+                           omega=omega)
+            skill = _arriving_alternative(cls, demos, dt, skill, auto_tolerance, options)
+        skill.fit_report["seconds"] = time.perf_counter() - t0
         return skill
 
     # -- reproduction ---------------------------------------------------------------------------
@@ -325,21 +378,38 @@ class Skill:
         held = np.zeros(n_steps + 1, dtype=bool)
         for first, last in _check_holds(hold):
             held[first:min(last, n_steps) + 1] = True
+        return self._integrate(w, x, n_steps, held)
+
+    def _integrate(self, w, x, n_steps, held, settled: float = 0.0):
+        """The loop of :meth:`rollout` from position x; with ``settled`` > 0 it stops early once
+        the state is that close to the goal in the systems' metric (X and H are then shorter)."""
+        D = self.n_positions
         if self.order == 2:
             x = np.concatenate([x, np.zeros(D)])
         X, H = np.empty((n_steps, D)), np.empty((n_steps, self.n_states))
-        velocity, dt = self.systems.velocity_one, self.dt
+        into, dt, f = self.systems.velocity_into, self.dt, np.empty(self.systems.n_dims)
+        goal, M = self.systems.goal, self.systems.contraction_metric
+        w.check_position(x)
         for n in range(n_steps):
-            h = w.step(x)
+            if not math.isfinite(x.sum()):
+                w.check_position(x)                 # names the problem
+            w._state, h = w.advance(w._state, x)    # Weighting.step without re-checking the shape
             X[n], H[n] = x[:D], h
+            if settled > 0.0:
+                e = x - goal
+                if float(e @ (e if M is None else M @ e)) <= settled * settled:
+                    return X[:n + 1], H[:n + 1]
             if held[n + 1]:
                 if self.order == 2:
                     x[D:] = 0.0               # held still: no velocity
             elif self.order == 1:
-                x = x + dt * velocity(x, h)
+                into(x, h, f)
+                x = x + dt * f
             else:                             # (x, v) <- (x + dt v, v + dt a), as the point plant
-                a = velocity(x, h)[D:]
-                x = np.concatenate([x[:D] + dt * x[D:], x[D:] + dt * a])
+                into(x, h, f)
+                x = x.copy()                  # a new array: a weighting may keep the last one
+                x[:D] += dt * x[D:]
+                x[D:] += dt * f[D:]
         return X, H
 
     def training_error(self, mechanisms=AUTO_MECHANISMS) -> float:
@@ -364,6 +434,44 @@ class Skill:
                 shown = float(np.sum(np.linalg.norm(np.diff(demo, axis=0), axis=1)))
                 ratios.append(travelled / shown if shown > 0 else 1.0)
         return {"rmse": float(np.mean(errors)), "travel_ratio": float(np.median(ratios))}
+
+    def arrival_check(self, mechanisms=ARRIVAL_MECHANISMS, demos=None, displaced: int = 8,
+                      horizon: float = 3.0, tolerance: float = 0.01) -> dict:
+        """Whether rollouts end at the goal: from each demonstration's start and from ``displaced``
+        starts at a quarter of the span from the default start (2-D: evenly round a circle;
+        otherwise along the axes, both ways, then the diagonals), each for ``horizon`` times the
+        movement's length; a rollout arrives when it ends within ``tolerance`` of the span (the
+        diagonal of the demonstrations' bounding box) from the goal. A rollout stops early once
+        it is inside half the capture ball and close enough in the systems' metric that it cannot
+        leave the tolerance again. Returns ``arrived`` and ``of`` (counts) and ``worst``, the
+        largest distance over the span where a rollout stopped. Stops at the first rollout that
+        does not arrive (``arrived`` is then a lower bound)."""
+        demos = self.demos if demos is None else demos
+        if not demos:
+            raise ValueError("the skill keeps no demonstrations (it was loaded from a file)")
+        if self.goal is None:
+            raise ValueError("these systems have no goal (the last system is free): nothing to arrive at")
+        span = float(np.linalg.norm(np.ptp(np.vstack(demos), axis=0)))
+        starts = [d[0] for d in demos] + [self.start + 0.25 * span * u
+                                          for u in _spread_directions(self.n_positions, displaced)]
+        steps = max(2, int(round(horizon * self.n_steps)))
+        # half the capture ball is forward invariant and the metric distance does not grow in it:
+        # a rollout inside it and within tolerance there stays within tolerance
+        M = self.systems.contraction_metric
+        low = 1.0 if M is None else float(np.linalg.eigvalsh(M)[0])
+        settled = min(0.5 * self.systems.capture_radius, tolerance * span * math.sqrt(low))
+        no_hold = np.zeros(steps + 1, dtype=bool)
+        arrived, worst = 0, 0.0
+        for name in mechanisms:
+            for x0 in starts:
+                X, _ = self._integrate(self.weighting(name), _check_point(x0, self.n_positions, "start"),
+                                       steps, no_hold, settled)
+                distance = float(np.linalg.norm(X[-1] - self.goal)) / span
+                worst = max(worst, distance)
+                if not distance <= tolerance:
+                    return {"arrived": arrived, "of": len(starts) * len(mechanisms), "worst": worst}
+                arrived += 1
+        return {"arrived": arrived, "of": arrived, "worst": worst}
 
     def with_goal(self, goal) -> "Skill":
         """The skill carried to end at ``goal``: its image under the similarity that fixes the start.
@@ -492,6 +600,16 @@ AUTO_DEMOS = 5
 """``stability="auto"`` compares the candidates on at most this many demonstrations (spread over them)."""
 
 
+def _spread_directions(D: int, n: int) -> np.ndarray:
+    """(n, D) unit directions spread evenly: round a circle in 2-D; otherwise the axes, both
+    ways, then the two main diagonals (at most 2 D + 2)."""
+    if D == 2:
+        angles = 2.0 * np.pi * np.arange(n) / n
+        return np.column_stack([np.cos(angles), np.sin(angles)])
+    diagonal = np.ones((1, D)) / math.sqrt(D)
+    return np.vstack([np.eye(D), -np.eye(D), diagonal, -diagonal])[:n]
+
+
 def _spread_subset(demos, n: int) -> list:
     """At most n of the demonstrations, evenly spread over the list (all of them if fewer)."""
     if len(demos) <= n:
@@ -499,19 +617,25 @@ def _spread_subset(demos, n: int) -> list:
     return [demos[int(i)] for i in np.linspace(0, len(demos) - 1, n).round()]
 
 
-AUTO_STATES = (4, 6, 8, 10, 12, 14, 16)
+AUTO_STATES = (6, 8, 10, 12, 14, 16, 18, 20)
 """The numbers of states ``n_states="auto"`` tries, in this order, until reproduction stops improving."""
 AUTO_IMPROVEMENT = 0.05
+AUTO_PATIENCE = 2
+"""The search stops after this many candidates in a row that improve on the best by less than
+``AUTO_IMPROVEMENT``: reproduction does not improve smoothly with K (on the 34 shapes of
+tests/benchmarks/bench_lasa.py, stopping at the first such candidate cost GMM 0.4x the DMP's RMSE
+against the best K of each shape; waiting for a second one, 0.01x)."""
 
 
 def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, list]:
     """The number of states after which reproducing the demonstrations stops improving.
 
     Candidates are tried in increasing order, each a skill with via-point systems learned from
-    every demonstration (EM to ten times the final tolerance: the search only ranks) and scored by the time-aligned RMSE of its GMM, HSMM and tHSMM rollouts
-    from (at most five of) the demonstrations' starts. The search stops at the first candidate
-    that improves on the best so far by less than 5 % (``AUTO_IMPROVEMENT``), or that would leave
-    fewer than ``4 (D + 1)`` samples per state, and keeps the best.
+    every demonstration (EM to ten times the final tolerance: the search only ranks) and scored
+    by the time-aligned RMSE of the rollouts of every weighting (``AUTO_STATE_MECHANISMS``) from
+    (at most five of) the demonstrations' starts. The search stops after ``AUTO_PATIENCE``
+    candidates in a row that improve on the best so far by less than 5 % (``AUTO_IMPROVEMENT``),
+    or at one that would leave fewer than ``4 (D order + 1)`` samples per state, and keeps the best.
     """
     candidates = sorted({int(k) for k in candidates})
     if not candidates or candidates[0] < 1:
@@ -522,7 +646,7 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
     search_hsmm["tol"] = 10.0 * search_hsmm.get("tol", HSMM_TOL)
     samples = sum(len(x) for x in demos)
     per_state = 4 * (demos[0].shape[1] * options["order"] + 1)
-    table, best = [], None
+    table, best, stale = [], None, 0
     for k in candidates:
         if best is not None and samples < per_state * k:
             break
@@ -533,16 +657,61 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
             if best is None:
                 continue
             break
-        rmse = skill.reproduction_check(demos=scored)["rmse"]
+        if options["order"] == 2 and options.get("omega") is None:
+            options = dict(options, omega=skill.fit_report["omega"])   # one metric for every candidate
+        rmse = skill.reproduction_check(AUTO_STATE_MECHANISMS, demos=scored)["rmse"]
         table.append({"n_states": k, "rmse": rmse})
         improved = best is None or rmse < (1.0 - AUTO_IMPROVEMENT) * best[1]
         if best is None or rmse < best[1]:
-            best = (k, rmse)
-        if not improved:
+            learned = skill.hsmm                  # the weightings' copy; EM's own model below
+            if options["order"] == 2:
+                learned = spread_velocities(learned, 1.0)
+                D = learned.means_.shape[1] // 2
+                S = np.concatenate([np.ones(D), np.full(D, float(options["velocity_spread"]))])
+                learned.covars_ = skill.hsmm.covars_ / (S[None, :, None] * S[None, None, :])
+            best = (k, rmse, learned)
+        stale = 0 if improved else stale + 1
+        if stale >= AUTO_PATIENCE:
             break
     if best is None:
         raise ValueError(f"no candidate number of states could be learned: {table}")
-    return best[0], table
+    return best[0], table, best[2]
+
+
+def _arriving_alternative(cls, demos, dt, skill, tolerance, options) -> "Skill":
+    """``skill`` (K from the search, stability "auto") does not arrive: the first other candidate
+    of the search, best score first among those within ``tolerance`` of the best, whose skill
+    arrives (:meth:`Skill.arrival_check`); ``skill`` itself when none does. The report says which
+    were tried (``n_states_for_arrival``)."""
+    table = skill.fit_report["n_states_table"]
+    scored = [row for row in table if "rmse" in row]
+    best = min(row["rmse"] for row in scored)
+    tried = []
+    for row in sorted(scored, key=lambda r: r["rmse"]):
+        if row["n_states"] == skill.n_states or row["rmse"] > tolerance * best:
+            continue
+        other = cls.fit(demos, dt, row["n_states"], stability="auto", **options)
+        arrives = other.fit_report["arrives"].get(other.stability, True)
+        tried.append({"n_states": row["n_states"], "stability": other.stability, "arrives": arrives})
+        if arrives:
+            other.fit_report.update(n_states_table=table, n_states_for_arrival=tried,
+                                    n_states_searched=skill.n_states)
+            return other
+    skill.fit_report["n_states_for_arrival"] = tried
+    return skill
+
+
+def _fit_hsmm(n_states, hsmm_options, states, warm) -> GaussianHSMM:
+    """The HSMM of ``Skill.fit``; with ``warm``, the search's model of the same K (EM stopped at a
+    looser tolerance), EM goes on from it instead of starting again: EM's next iterate depends on
+    the current parameters alone, so the result is the one a fresh start reaches (to rounding)."""
+    options = dict(hsmm_options or {})
+    if warm is None or "init_params" in options:
+        return GaussianHSMM(n_states, **options).fit(states)
+    hsmm = GaussianHSMM(n_states, **dict(options, init_params=""))
+    for name in ("startprob_", "transmat_", "means_", "covars_", "duration_means_", "duration_vars_"):
+        setattr(hsmm, name, np.array(getattr(warm, name), copy=True))
+    return hsmm.fit(states)
 
 
 def state_timing(weights) -> tuple[np.ndarray, np.ndarray]:
@@ -644,10 +813,10 @@ def _check_point(x, D, name) -> np.ndarray:
     return x.copy()
 
 
-def _check_rate(rate) -> float:
+def _check_rate(rate, name: str = "terminal_rate") -> float:
     if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
             or not math.isfinite(rate) or rate <= 0:
-        raise ValueError(f"terminal_rate must be a finite number > 0 or None, got {rate!r}")
+        raise ValueError(f"{name} must be a finite number > 0 or None, got {rate!r}")
     return float(rate)
 
 

@@ -146,6 +146,10 @@ class TimeWeighting(Weighting):
         self.sigma = sigma
         if not np.all(np.isfinite(self.sigma)) or np.any(self.sigma <= 0):
             raise ValueError(f"time weighting: sigma must be > 0 (a number or one per state), got {sigma!r}")
+        # steps between these bounds keep every |n - mu_i| / sigma_i below 1e150: no overflow
+        with np.errstate(over="ignore"):
+            reach = 1e150 * self.sigma
+        self._safe = (float(np.max(self.centres - reach)), float(np.min(self.centres + reach)))
         super().__init__(n_states, n_dims)
 
     def initial_state(self):
@@ -153,8 +157,12 @@ class TimeWeighting(Weighting):
 
     def advance(self, state, x):
         n = state[0] + 1.0
-        with np.errstate(over="ignore"):
-            u = -0.5 * ((n - self.centres) / self.sigma) ** 2
+        if self._safe[0] < n < self._safe[1]:
+            d = (n - self.centres) / self.sigma
+            u = -0.5 * (d * d)
+        else:
+            with np.errstate(over="ignore"):
+                u = -0.5 * ((n - self.centres) / self.sigma) ** 2
         if not np.max(u) > -np.inf:              # a kernel so narrow that every weight underflows
             u = -np.abs(n - self.centres)
             u = np.where(u == u.max(), 0.0, -np.inf)

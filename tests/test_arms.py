@@ -274,9 +274,12 @@ def test_cli_refuses_a_model_of_another_arm(tmp_path, capsys):
 
     t = np.linspace(0, 1, 40)[:, None]
     demos = [np.hstack([t, t ** 2, 0 * t]) + 0.01 * k for k in range(2)]
-    path = Skill.fit(demos, 0.05, 2).save(tmp_path / "m.npz", {"task": "melody", "robot": "panda"})
+    path = Skill.fit(demos, 0.05, 2, order=1).save(tmp_path / "m.npz", {"task": "melody", "robot": "panda"})
     assert main(["melody", "--model", str(path), "--runs", "0", "--no-html", "--out", str(tmp_path)]) == 2
     assert "learned on the panda arm, not on wam" in capsys.readouterr().err
+    second = Skill.fit(demos, 0.05, 2).save(tmp_path / "m2.npz", {"task": "melody"})
+    assert main(["melody", "--model", str(second), "--runs", "0", "--no-html", "--out", str(tmp_path)]) == 2
+    assert "holds a skill of order 2; the melody task runs first-order skills" in capsys.readouterr().err
 
 
 def test_the_wam_at_another_mount():

@@ -73,7 +73,7 @@ def planar_skill():
              for _ in range(2)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return Skill.fit(demos, 0.02, 3, stability="via_points")
+        return Skill.fit(demos, 0.02, 3, stability="via_points", order=1)
 
 
 def _listening_of_session(skill, **kwargs) -> set[str]:

@@ -21,5 +21,5 @@ def test_own_demonstrations_block_runs(tmp_path, monkeypatch):
     scope = {}
     exec(compile(code, "README", "exec"), scope)
     X, H = scope["X"], scope["H"]
-    assert X.shape == (300, 2) and H.shape[1] == scope["skill"].n_states and scope["skill"].order == 1
+    assert X.shape == (300, 2) and H.shape[1] == scope["skill"].n_states and scope["skill"].order == 2
     assert (tmp_path / "my_skill.npz").is_file()

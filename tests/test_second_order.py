@@ -6,7 +6,7 @@ Small sizes: 4 demonstrations of 100 samples (dt = 0.02 s) of the test shapes of
 import numpy as np
 import pytest
 
-from hsmm_drake.learning.second_order import fit_second_order_systems, reference_metric, state_of
+from hsmm_drake.learning.second_order import fit_second_order_systems, metric_frequency, reference_metric, state_of
 from hsmm_drake.learning.stable_ds import contraction_rates, euler_norms
 from hsmm_drake.metrics import resampled_rmse
 from hsmm_drake.shapes import SHAPES, make_shape
@@ -212,17 +212,40 @@ def test_time_kernels_follow_the_learned_occupancy(skills):
 
 def test_n_states_auto_stops_where_reproduction_stops_improving():
     demos, dt = make_shape("hook", n_demos=4, n_samples=80, dt=0.025)
-    skill = Skill.fit(demos, dt, "auto", candidates=(3, 5, 7), order=1)
+    skill = Skill.fit(demos, dt, "auto", candidates=(3, 4, 5, 6, 7), order=1)
     table = skill.fit_report["n_states_table"]
     tried = [row["n_states"] for row in table]
-    assert tried == [3, 5, 7][:len(tried)] and skill.n_states in tried
+    assert tried == [3, 4, 5, 6, 7][:len(tried)] and skill.n_states in tried
     best = min(table, key=lambda r: r.get("rmse", np.inf))
-    assert skill.n_states == best["n_states"]
+    # the search's best, unless it did not arrive and another candidate did
+    assert skill.fit_report.get("n_states_searched", skill.n_states) == best["n_states"]
     scores = [r["rmse"] for r in table]
-    # every candidate but the last improved on the best before it by 5 % or more
-    assert all(b < 0.95 * min(scores[:i + 1]) for i, b in enumerate(scores[1:-1]))
+    # the search went on until two candidates in a row improved on the best by less than 5 %
+    stale = [b >= 0.95 * min(scores[:i + 1]) for i, b in enumerate(scores[1:])]
+    assert not any(a and b for a, b in zip(stale[:-2], stale[1:-1]))
+    assert len(tried) == 5 or stale[-2:] == [True, True]
     with pytest.raises(ValueError, match="n_states must be an integer or one of auto"):
         Skill.fit(demos, dt, "many")
+
+
+@pytest.mark.parametrize("D, omega, scale", [(1, 0.3, 1.0), (2, 7.3, 2.5), (3, 120.0, 1e-3)])
+def test_metric_frequency_inverts_the_reference_metric(D, omega, scale):
+    P, _ = reference_metric(D, omega, scale)
+    assert metric_frequency(P, D) == pytest.approx(omega, rel=1e-12)
+
+
+def test_omega_fixes_the_metric_and_is_validated():
+    demos, dt = make_shape("hook", n_demos=3, n_samples=60, dt=0.03)
+    duration = 59 * dt
+    skill = Skill.fit(demos, dt, 4, order=2, omega=6.0 / duration, stability="via_points")
+    assert skill.fit_report["omega"] == pytest.approx(6.0 / duration)
+    assert metric_frequency(skill.systems.metric, 2) == pytest.approx(6.0 / duration)
+    searched = Skill.fit(demos, dt, "auto", candidates=(3, 4), order=2, stability="via_points")
+    assert searched.fit_report["omega"] > 0
+    with pytest.raises(ValueError, match="omega must be a finite number > 0"):
+        Skill.fit(demos, dt, 4, order=2, omega=-1.0)
+    with pytest.raises(ValueError, match="omega is the second-order metric's frequency: it needs order=2"):
+        Skill.fit(demos, dt, 4, order=1, omega=3.0)
 
 
 def test_order_is_validated():

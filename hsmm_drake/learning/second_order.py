@@ -26,6 +26,9 @@ over their scale s, time over 1 / omega.
 from __future__ import annotations
 
 
+import functools
+import math
+
 import numpy as np
 
 from .stable_ds import (
@@ -45,7 +48,7 @@ from .stable_ds import (
     euler_norms,
 )
 
-__all__ = ["fit_second_order_systems", "reference_metric", "state_of", "OMEGA_FACTORS"]
+__all__ = ["fit_second_order_systems", "metric_frequency", "reference_metric", "state_of", "OMEGA_FACTORS"]
 
 #: Candidate reference frequencies, in units of 1 / (mean demonstration duration).
 OMEGA_FACTORS = (6.0, 12.0, 24.0)
@@ -59,6 +62,15 @@ def state_of(positions: np.ndarray, dt: float) -> np.ndarray:
     return np.hstack([x, v])
 
 
+@functools.lru_cache(maxsize=1)
+def _reference_p0() -> np.ndarray:
+    """P0 solving ``F0^T P0 + P0 F0 = -I`` for F0 = [[0, 1], [-1, -2]]."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    F0 = np.array([[0.0, 1.0], [-1.0, -2.0]])
+    return solve_continuous_lyapunov(F0.T, -np.eye(2))
+
+
 def reference_metric(D: int, omega: float, scale: float = 1.0) -> tuple[np.ndarray, float]:
     """P (2D, 2D) and its rate: the Lyapunov matrix of ``xddot = -omega^2 x - 2 omega xdot``.
 
@@ -67,15 +79,20 @@ def reference_metric(D: int, omega: float, scale: float = 1.0) -> tuple[np.ndarr
     contracts along the reference in physical time: ``F^T P + P F <= 2 rate P`` with rate < 0.
     """
     F0 = np.array([[0.0, 1.0], [-1.0, -2.0]])
-    from scipy.linalg import solve_continuous_lyapunov
-
-    P0 = solve_continuous_lyapunov(F0.T, -np.eye(2))
+    P0 = _reference_p0()
     T = np.diag([1.0 / scale, 1.0 / (omega * scale)])
     P = np.kron(T @ P0 @ T, np.eye(D))
     L = np.linalg.cholesky(P0)
     M = L.T @ F0 @ np.linalg.inv(L.T)
     rate = omega * float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1])
     return 0.5 * (P + P.T), rate
+
+
+def metric_frequency(P: np.ndarray, D: int) -> float:
+    """The omega of :func:`reference_metric` that gave P (2D, 2D): its position and velocity
+    blocks differ by omega^2 times those of the dimensionless P0."""
+    P0 = _reference_p0()
+    return float(math.sqrt(P[0, 0] / P[D, D] * P0[1, 1] / P0[0, 0]))
 
 
 def full_matrices(A: np.ndarray) -> np.ndarray:

@@ -42,6 +42,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from _seeds import parse_seeds
+
 from hsmm_drake.mechanism import WeightingChoice
 from hsmm_drake.scenes import robot_task
 from hsmm_drake.scenes.melody import MelodyTask
@@ -200,15 +202,6 @@ def soak(skill: Skill, weighting: str, seconds: float, seed: int, buttons: bool 
         "simulated_s": float(end),
         "real_time_factor": seconds / wall,            # of the first ``seconds``
     }
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"0,3,5"`` or ``"0-9"`` (or a mix) -> the seeds."""
-    seeds = []
-    for part in text.split(","):
-        low, _, high = part.partition("-")
-        seeds += list(range(int(low), int(high) + 1)) if high else [int(low)]
-    return seeds
 
 
 def print_runs(results: list[dict]) -> None:

@@ -1,0 +1,130 @@
+"""Arrival: Skill.arrival_check against a literal loop, the certified systems' capture of the goal,
+and how stability="auto" weighs arrival (issue 20: every mechanism arrives, no skill stays put)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hsmm_drake.shapes import make_shape
+from hsmm_drake.skill import Skill
+
+
+def span(demos):
+    return float(np.linalg.norm(np.ptp(np.vstack(demos), axis=0)))
+
+
+@pytest.fixture(scope="module")
+def hook():
+    demos, dt = make_shape("hook", n_demos=4, n_samples=80, dt=0.025)
+    return demos, Skill.fit(demos, dt, 6, stability="certified", order=2)
+
+
+def _literal_end_distances(skill, demos, mechanisms, horizon=3.0):
+    """The end distance over the span of every rollout the check is documented to run."""
+    s = span(demos)
+    angles = 2 * np.pi * np.arange(8) / 8
+    starts = [x[0] for x in demos] + [skill.start + 0.25 * s * np.array([np.cos(a), np.sin(a)]) for a in angles]
+    steps = int(round(horizon * skill.n_steps))
+    return [float(np.linalg.norm(skill.rollout(m, x0, steps)[0][-1] - skill.goal)) / s
+            for m in mechanisms for x0 in starts]
+
+
+def test_arrival_check_counts_what_a_literal_loop_counts(hook, tmp_path):
+    demos, skill = hook
+    distances = _literal_end_distances(skill, demos, ("gmm", "hmm"))
+    report = skill.arrival_check(demos=demos, tolerance=10.0)           # nothing fails: every rollout runs
+    assert report["arrived"] == report["of"] == len(distances)
+    strict = skill.arrival_check(demos=demos, tolerance=0.0)            # the first rollout fails
+    assert strict["arrived"] == 0 and strict["of"] == len(distances)
+    assert strict["worst"] == pytest.approx(distances[0])              # (no early stop at tolerance 0)
+    for tolerance in (0.01, 1e-3, 1e-4):           # stopping early inside the capture ball is sound
+        check = skill.arrival_check(demos=demos, tolerance=tolerance)
+        assert (check["arrived"] == check["of"]) == (max(distances) <= tolerance)
+    skill.save(tmp_path / "hook.npz")
+    with pytest.raises(ValueError, match="keeps no demonstrations"):
+        Skill.load(tmp_path / "hook.npz").arrival_check()
+
+
+def test_certified_systems_hand_over_to_the_last_one_near_the_goal(hook):
+    """The capture ball (radius r in P) lies inside the Euclidean ball of capture x span, and inside
+    r / 2 the blend is the last system alone, whatever the weights."""
+    demos, skill = hook
+    systems = skill.systems
+    assert systems.certified and systems.capture_radius > 0.0
+    D = skill.n_positions
+    block = systems.contraction_metric[:D, :D]
+    assert systems.capture_radius / np.sqrt(np.linalg.eigvalsh(block)[0]) <= 0.05 * span(demos) * (1 + 1e-9)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        e = rng.normal(size=systems.n_dims)
+        e *= 0.4 * systems.capture_radius / np.sqrt(e @ systems.contraction_metric @ e)
+        h = rng.dirichlet(np.ones(skill.n_states))
+        w = systems.blend_weights(systems.goal + e, h)
+        np.testing.assert_allclose(w, np.eye(skill.n_states)[-1], atol=1e-12)
+
+
+def test_certified_gmm_and_hmm_arrive_from_every_start():
+    """With the handover, certified skills arrive within 1 % of the span by 3 x the movement's
+    length also under the spatial weightings: without it, their slow common margin leaves them 3 %
+    of the span short on this LASA shape."""
+    from hsmm_drake.data import load_lasa
+
+    demos, dt = load_lasa("Multi_Models_1", n_samples=100)
+    skill = Skill.fit(demos, dt, 6, stability="certified", order=2)
+    assert max(_literal_end_distances(skill, demos, ("gmm", "hmm"))) <= 0.01
+    slow = dataclasses.replace(skill.systems, capture_radius=0.0)
+    skill.systems = slow
+    assert max(_literal_end_distances(skill, demos, ("gmm", "hmm"))) > 0.01     # the case is a real one
+
+
+@pytest.mark.parametrize("arrives, errors, chosen", [
+    ({"certified": False, "via_points": True}, (1.0, 1.0), "via_points"),      # certified within tolerance but stuck
+    ({"certified": True, "via_points": False}, (1.4, 1.0), "certified"),       # within tolerance squared
+    ({"certified": True, "via_points": False}, (2.0, 1.0), "via_points"),      # beyond it: accuracy wins
+    ({"certified": True, "via_points": True}, (1.4, 1.0), "via_points"),       # both arrive: the usual rule
+    ({"certified": True, "via_points": True}, (1.1, 1.0), "certified"),
+])
+def test_auto_weighs_arrival(monkeypatch, arrives, errors, chosen):
+    """The decision of stability="auto" given each candidate's arrival and training error
+    (both candidates follow the demonstrations here)."""
+    demos, dt = make_shape("hook", n_demos=3, n_samples=60, dt=0.03)
+
+    def fake_arrival(self, *args, **kwargs):
+        ok = arrives[self.stability]
+        return {"arrived": 10 if ok else 3, "of": 10, "worst": 0.0 if ok else 0.5}
+
+    def fake_reproduction(self, *args, **kwargs):
+        return {"rmse": errors[0] if self.stability == "certified" else errors[1], "travel_ratio": 1.0}
+
+    monkeypatch.setattr(Skill, "arrival_check", fake_arrival)
+    monkeypatch.setattr(Skill, "reproduction_check", fake_reproduction)
+    skill = Skill.fit(demos, dt, 4, order=1)
+    assert skill.stability == chosen
+    assert skill.fit_report["arrives"]["via_points"] == arrives["via_points"]
+
+
+def test_auto_takes_another_number_of_states_when_the_skill_does_not_arrive(monkeypatch):
+    """When no formulation of the searched K arrives, the next best candidate (within
+    auto_tolerance of the best score) that does is kept, and the report says so."""
+    demos, dt = make_shape("hook", n_demos=3, n_samples=60, dt=0.03)
+    scores = {4: 1.0, 5: 1.1, 6: 1.2}
+
+    def fake_reproduction(self, *args, **kwargs):
+        return {"rmse": scores[self.n_states], "travel_ratio": 1.0}
+
+    def fake_arrival(self, *args, **kwargs):
+        ok = self.n_states == 5
+        return {"arrived": 10 if ok else 3, "of": 10, "worst": 0.0 if ok else 0.5}
+
+    monkeypatch.setattr(Skill, "reproduction_check", fake_reproduction)
+    monkeypatch.setattr(Skill, "arrival_check", fake_arrival)
+    skill = Skill.fit(demos, dt, "auto", candidates=(4, 5, 6), order=1)
+    report = skill.fit_report
+    assert [row["n_states"] for row in report["n_states_table"]] == [4, 5, 6]
+    assert report["n_states_searched"] == 4 and skill.n_states == 5
+    assert report["n_states_for_arrival"] == [{"n_states": 5, "stability": skill.stability, "arrives": True}]
+    scores[5] = 1.3                                  # beyond auto_tolerance of the best: not tried
+    skill = Skill.fit(demos, dt, "auto", candidates=(4, 5, 6), order=1)
+    tried = skill.fit_report["n_states_for_arrival"]
+    assert skill.n_states == 4 and [(row["n_states"], row["arrives"]) for row in tried] == [(6, False)]
