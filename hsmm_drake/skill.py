@@ -59,6 +59,7 @@ import dataclasses
 import functools
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -147,7 +148,7 @@ class Skill:
     @_single_threaded_blas
     def fit(cls, demos, dt: float, n_states: int | str = "auto", *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
-            form: str = DEFAULT_HSMM_FORM, order: int = 2, velocity_spread: float = 3.0,
+            form: str = DEFAULT_HSMM_FORM, order: int | None = None, velocity_spread: float = 3.0,
             time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
             candidates=None, omega: float | None = None) -> "Skill":
@@ -177,7 +178,11 @@ class Skill:
                 (position, velocity): the HSMM is learned on both, every weighting observes both
                 and the systems drive the acceleration
                 (:mod:`hsmm_drake.learning.second_order`). A point can then pass the same place
-                twice in opposite directions and follow the demonstrated speed. The default:
+                twice in opposite directions and follow the demonstrated speed. None (the
+                default): 2, or 1 with a warning when no second-order skill can be learned from
+                the demonstrations (too few or too coarse samples for the contracting
+                second-order systems; ``fit_report["order_fallback"]`` says why). Order 2 is the
+                default:
                 measured (tests/benchmarks/bench_lasa.py, 34 shapes, K chosen by "auto"), order
                 2 reproduces more accurately than order 1 under every weighting. The robot
                 tasks keep order 1 (the paper's experiments).
@@ -202,6 +207,20 @@ class Skill:
         Returns:
             The skill; ``skill.fit_report`` says what was measured and chosen.
         """
+        if order is None:                 # the default: second order where it can be learned
+            kwargs = dict(stability=stability, eps=eps, formulation=formulation, attractors=attractors,
+                          capture=capture, form=form, velocity_spread=velocity_spread, time_kernels=time_kernels,
+                          terminal_rate=terminal_rate, auto_tolerance=auto_tolerance, hsmm_options=hsmm_options,
+                          candidates=candidates)
+            try:
+                return cls.fit(demos, dt, n_states, order=2, omega=omega, **kwargs)
+            except (ValueError, StableFitError) as err:
+                skill = cls.fit(demos, dt, n_states, order=1, **kwargs)    # bad input fails here too
+                reason = str(err) if len(str(err)) <= 200 else str(err)[:200] + " ..."
+                warnings.warn(f"no second-order skill could be learned ({reason}); learned a first-order one "
+                              "(fit_report['order_fallback'] has the whole reason)", RuntimeWarning, stacklevel=2)
+                skill.fit_report["order_fallback"] = str(err)
+                return skill
         t0 = time.perf_counter()
         demos, dt = _check_demos(demos, dt)
         if stability not in STABILITIES:
@@ -636,6 +655,8 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
     (at most five of) the demonstrations' starts. The search stops after ``AUTO_PATIENCE``
     candidates in a row that improve on the best so far by less than 5 % (``AUTO_IMPROVEMENT``),
     or at one that would leave fewer than ``4 (D order + 1)`` samples per state, and keeps the best.
+    When no candidate can be learned (too few samples), fewer states are tried, from the smallest
+    candidate down, and the first that can is kept.
     """
     candidates = sorted({int(k) for k in candidates})
     if not candidates or candidates[0] < 1:
@@ -647,7 +668,11 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
     samples = sum(len(x) for x in demos)
     per_state = 4 * (demos[0].shape[1] * options["order"] + 1)
     table, best, stale = [], None, 0
-    for k in candidates:
+    # too little data for every candidate: fewer states, from the smallest candidate down, the first that fits
+    fallback = list(range(candidates[0] - 1, 0, -1))
+    queue = list(candidates)
+    while queue:
+        k = queue.pop(0)
         if best is not None and samples < per_state * k:
             break
         try:
@@ -655,8 +680,12 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
         except (ValueError, StableFitError) as err:
             table.append({"n_states": k, "error": str(err)})
             if best is None:
+                if not queue and fallback:
+                    queue, fallback = fallback, []
                 continue
             break
+        if k < candidates[0]:
+            queue = []                            # a fallback: the first that fits is kept
         if options["order"] == 2 and options.get("omega") is None:
             options = dict(options, omega=skill.fit_report["omega"])   # one metric for every candidate
         rmse = skill.reproduction_check(AUTO_STATE_MECHANISMS, demos=scored)["rmse"]

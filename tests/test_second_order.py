@@ -248,6 +248,20 @@ def test_omega_fixes_the_metric_and_is_validated():
         Skill.fit(demos, dt, 4, order=1, omega=3.0)
 
 
+def test_the_default_order_falls_back_to_the_first_where_the_second_cannot_be_learned():
+    """Two demonstrations of 12 samples at dt = 0.05 s: no contracting second-order systems fit
+    them, so the default learns a first-order skill and says so; order=2 itself raises."""
+    t = np.linspace(0.0, 1.0, 12)[:, None]
+    demos = [np.hstack([t, np.sin(3 * t)]) + 0.01 * k for k in range(2)]
+    with pytest.warns(RuntimeWarning, match="no second-order skill could be learned"):
+        skill = Skill.fit(demos, 0.05)
+    assert skill.order == 1 and "order_fallback" in skill.fit_report
+    with pytest.raises(ValueError, match="second-order fit with Clarabel failed"):
+        Skill.fit(demos, 0.05, order=2)
+    longer = [np.hstack([t, np.sin(3 * t)]) for t in [np.linspace(0.0, 1.0, 60)[:, None]] * 2]
+    assert Skill.fit([x + 0.01 * k for k, x in enumerate(longer)], 0.02, 4).order == 2
+
+
 def test_order_is_validated():
     demos, dt = make_shape("hook", n_demos=2, n_samples=40)
     with pytest.raises(ValueError, match="order must be 1"):

@@ -43,9 +43,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--states", type=_states, default="auto",
                         help="number of states K, or auto (where reproduction stops improving), bic or aic "
                              "(default: auto)")
-    parser.add_argument("--order", type=int, choices=(1, 2), default=2,
+    parser.add_argument("--order", type=int, choices=(1, 2), default=None,
                         help="1: the state is the position (the robot tasks' order); 2: position and velocity, "
-                             "more accurate (default: 2)")
+                             "more accurate (default: 2, or 1 with a warning where no second-order skill can be "
+                             "learned)")
     parser.add_argument("--stability", choices=("auto", "certified", "via_points"), default="auto",
                         help="how the linear systems are made to arrive (default: auto; see the stability guide of the docs)")
     parser.add_argument("--eps", type=float, default=None, help="contraction margin (1/s) of every system "
