@@ -208,6 +208,9 @@ class Skill:
             The skill; ``skill.fit_report`` says what was measured and chosen.
         """
         if order is None:                 # the default: second order where it can be learned
+            if omega is not None:         # second-order options are checked before, not lost in, a fallback
+                _check_rate(omega, "omega")
+            _check_spread(velocity_spread)
             kwargs = dict(stability=stability, eps=eps, formulation=formulation, attractors=attractors,
                           capture=capture, form=form, velocity_spread=velocity_spread, time_kernels=time_kernels,
                           terminal_rate=terminal_rate, auto_tolerance=auto_tolerance, hsmm_options=hsmm_options,
@@ -771,9 +774,7 @@ def spread_velocities(hsmm: GaussianHSMM, factor: float) -> GaussianHSMM:
     moves slower or faster than the demonstrations is not taken for another state. Measured on
     the test shapes of :mod:`hsmm_drake.shapes`: without it GMM weights hold the first state while
     the point slows to rest (``tests/benchmarks/bench_lasa.py``)."""
-    if isinstance(factor, bool) or not isinstance(factor, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(factor) or not 1.0 <= factor <= 100.0:
-        raise ValueError(f"velocity_spread must be a number in [1, 100], got {factor!r}")
+    factor = _check_spread(factor)
     D = hsmm.means_.shape[1] // 2
     S = np.concatenate([np.ones(D), np.full(D, float(factor))])
     out = copy.deepcopy(hsmm)
@@ -840,6 +841,13 @@ def _check_point(x, D, name) -> np.ndarray:
     if not np.all(np.isfinite(x)):
         raise ValueError(f"{name} contains NaN or inf: {x}")
     return x.copy()
+
+
+def _check_spread(factor) -> float:
+    if isinstance(factor, bool) or not isinstance(factor, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(factor) or not 1.0 <= factor <= 100.0:
+        raise ValueError(f"velocity_spread must be a number in [1, 100], got {factor!r}")
+    return float(factor)
 
 
 def _check_rate(rate, name: str = "terminal_rate") -> float:

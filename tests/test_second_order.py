@@ -258,6 +258,9 @@ def test_the_default_order_falls_back_to_the_first_where_the_second_cannot_be_le
     assert skill.order == 1 and "order_fallback" in skill.fit_report
     with pytest.raises(ValueError, match="second-order fit with Clarabel failed"):
         Skill.fit(demos, 0.05, order=2)
+    for bad, match in ((dict(omega=-1.0), "omega must be"), (dict(velocity_spread=0.5), "velocity_spread")):
+        with pytest.raises(ValueError, match=match):     # not dropped by the fallback
+            Skill.fit(demos, 0.05, **bad)
     longer = [np.hstack([t, np.sin(3 * t)]) for t in [np.linspace(0.0, 1.0, 60)[:, None]] * 2]
     assert Skill.fit([x + 0.01 * k for k, x in enumerate(longer)], 0.02, 4).order == 2
 
