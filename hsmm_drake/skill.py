@@ -242,14 +242,14 @@ class Skill:
                 raise ValueError("omega is the second-order metric's frequency: it needs order=2")
             omega = _check_rate(omega, "omega")
         report, warm = {}, None
+        fit_options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
+                           order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
+                           terminal_rate=terminal_rate, hsmm_options=hsmm_options, omega=omega)   # for other K
         states = demos if order == 1 else [state_of(x, dt) for x in demos]
         if isinstance(n_states, str):
             if n_states == "auto":
-                options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
-                               order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
-                               terminal_rate=terminal_rate, hsmm_options=hsmm_options, omega=omega)
                 n_states, table, warm = _states_by_reproduction(
-                    cls, demos, dt, AUTO_STATES if candidates is None else candidates, options)
+                    cls, demos, dt, AUTO_STATES if candidates is None else candidates, fit_options)
                 report["n_states_table"] = table
             elif n_states in CRITERIA:
                 n_states, table = select_n_states(states, range(2, 13) if candidates is None else candidates,
@@ -332,11 +332,8 @@ class Skill:
         skill.fit_report = report
         if "n_states_table" in report and "arrives" in report and not report["arrives"].get(skill.stability, True):
             # no formulation of this K both arrives and reproduces: another K of the search may
-            options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
-                           order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
-                           terminal_rate=terminal_rate, auto_tolerance=auto_tolerance, hsmm_options=hsmm_options,
-                           omega=omega)
-            skill = _arriving_alternative(cls, demos, dt, skill, auto_tolerance, options)
+            skill = _arriving_alternative(cls, demos, dt, skill, auto_tolerance,
+                                          dict(fit_options, auto_tolerance=auto_tolerance))
         skill.fit_report["seconds"] = time.perf_counter() - t0
         return skill
 
@@ -695,12 +692,9 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
         table.append({"n_states": k, "rmse": rmse})
         improved = best is None or rmse < (1.0 - AUTO_IMPROVEMENT) * best[1]
         if best is None or rmse < best[1]:
-            learned = skill.hsmm                  # the weightings' copy; EM's own model below
+            learned = skill.hsmm                  # the weightings' copy: EM's own model is the unspread one
             if options["order"] == 2:
-                learned = spread_velocities(learned, 1.0)
-                D = learned.means_.shape[1] // 2
-                S = np.concatenate([np.ones(D), np.full(D, float(options["velocity_spread"]))])
-                learned.covars_ = skill.hsmm.covars_ / (S[None, :, None] * S[None, None, :])
+                learned = _scale_velocities(learned, 1.0 / options["velocity_spread"])
             best = (k, rmse, learned)
         stale = 0 if improved else stale + 1
         if stale >= AUTO_PATIENCE:
@@ -774,7 +768,11 @@ def spread_velocities(hsmm: GaussianHSMM, factor: float) -> GaussianHSMM:
     moves slower or faster than the demonstrations is not taken for another state. Measured on
     the test shapes of :mod:`hsmm_drake.shapes`: without it GMM weights hold the first state while
     the point slows to rest (``tests/benchmarks/bench_lasa.py``)."""
-    factor = _check_spread(factor)
+    return _scale_velocities(hsmm, _check_spread(factor))
+
+
+def _scale_velocities(hsmm: GaussianHSMM, factor: float) -> GaussianHSMM:
+    """:func:`spread_velocities` without the check (1 / factor undoes a spread)."""
     D = hsmm.means_.shape[1] // 2
     S = np.concatenate([np.ones(D), np.full(D, float(factor))])
     out = copy.deepcopy(hsmm)
