@@ -38,6 +38,11 @@ systems_step        float opt.           ``LinearSystems.step`` (Euler step cert
 systems_metric      float (D, D) opt.    ``LinearSystems.metric`` (second order: the P of the margin)
 systems_order       int opt.             ``LinearSystems.order`` (1 when absent; 2: D even, the
                                          first D/2 rows of every A_i are [0, I] and of b_i zero)
+bank_<m>__<entry>   as <entry>           a weighting's own systems: ``<entry>`` is one of the
+                                         ``systems_*`` entries above, ``<m>`` a name of
+                                         ``hsmm_drake.banks.BANK_MECHANISMS`` (``Skill.banks``);
+                                         the same checks as the shared systems, which they
+                                         need, with the same goal and order; version 3
 ==================  ===================  =============================================
 
 The guarantees are checked on loading, from eigenvalues, not taken from the file: every system
@@ -74,15 +79,19 @@ from .learning._checks import (DURATION_MEAN_MAX as _DURATION_MEAN_MAX, DURATION
                                MAX_FILTER as _MAX_FILTER, MAX_STATES as _MAX_STATES, check_params, check_positive)
 from .learning._em import check_em_settings
 from .learning.hsmm import GaussianHSMM
+from .banks import BANK_MECHANISMS
 from .learning.stable_ds import _EIG_TOL_REL, LinearSystems, _validate_eps, contraction_rates, euler_norms
 
-__all__ = ["FORMAT", "VERSION", "ModelFileError", "load_model", "save_model"]
+__all__ = ["FORMAT", "VERSION", "ModelFileError", "load_model", "load_model_with_banks", "save_model"]
 
 FORMAT = "hsmm_drake-model"
 """The ``format`` tag of a model file."""
 VERSION = 2
-"""The format version written by :func:`save_model`; :func:`load_model` reads it and version 1."""
-READABLE_VERSIONS = (1, 2)
+"""The format version written by :func:`save_model` for a model without banks; :func:`load_model`
+reads it and versions 1 and 3."""
+BANKS_VERSION = 3
+"""The format version of a file with a weighting's own systems (``bank_<m>__`` entries)."""
+READABLE_VERSIONS = (1, 2, 3)
 
 _HSMM_ARRAYS = ("startprob", "transmat", "means", "covars", "duration_means", "duration_vars")
 _REQUIRED = ("format", "version", *_HSMM_ARRAYS, "dmax", "hyperparameters", "metadata")
@@ -92,7 +101,8 @@ _SYSTEM_OPTIONAL = ("systems_goal", "systems_lyapunov", "systems_capture", "syst
                     "systems_order")
 _OPTIONAL = ("mean_length", *_SYSTEM_OPTIONAL)
 _KNOWN = frozenset(_REQUIRED + _SYSTEM_KEYS + _OPTIONAL)
-_KNOWN_FILES = _KNOWN
+_BANK_KEYS = (*_SYSTEM_KEYS, *_SYSTEM_OPTIONAL)
+_KNOWN_FILES = _KNOWN | {f"bank_{m}__{key}" for m in BANK_MECHANISMS for key in _BANK_KEYS}
 # The ranges a model's numbers must lie in are those of from_params (learning/_checks.py), checked
 # here on saving and loading before anything is built.
 _HYPERPARAMETERS = ("dmax", "left_to_right", "reg", "reg_scale", "min_duration_var", "right_censored", "n_iter", "tol",
@@ -114,7 +124,7 @@ class _Invalid(ValueError):
 
 
 def save_model(path, hsmm: GaussianHSMM, systems: LinearSystems | None = None,
-               metadata: dict | None = None) -> Path:
+               metadata: dict | None = None, banks: dict | None = None) -> Path:
     """Write ``hsmm`` (fitted, or built with ``from_params``), ``systems`` and ``metadata``.
 
     Args:
@@ -124,6 +134,8 @@ def save_model(path, hsmm: GaussianHSMM, systems: LinearSystems | None = None,
         systems: the stable linear systems (one per HSMM state), or None.
         metadata: free-form JSON object (str keys; None, bool, int, finite float, str, list,
             tuple and dict values; tuples come back as lists), e.g. ``{"dt": 0.02}``.
+        banks: a weighting's own systems by mechanism name (``Skill.banks``), or None; they
+            need ``systems`` and share its goal and order.
 
     Returns:
         The path written.
@@ -137,7 +149,7 @@ def save_model(path, hsmm: GaussianHSMM, systems: LinearSystems | None = None,
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
     try:
-        entries = _entries(hsmm, systems, metadata)
+        entries = _entries(hsmm, systems, metadata, banks)
         _decode(entries)                 # what is written must load
     except _Invalid as err:
         raise ValueError(f"cannot save model to {path}: {err}") from None
@@ -160,6 +172,13 @@ def load_model(path) -> tuple[GaussianHSMM, LinearSystems | None, dict]:
             not a distribution, non-positive duration variances, dmax < 1, systems without the
             stability margin max eig((A_i + A_i^T)/2) <= -eps, malformed JSON).
     """
+    return load_model_with_banks(path)[:3]
+
+
+def load_model_with_banks(path) -> tuple[GaussianHSMM, LinearSystems | None, dict, dict]:
+    """:func:`load_model` and the file's banks: ``(hsmm, systems, metadata, banks)``, banks a dict
+    mechanism name -> LinearSystems (empty when the file has none), each checked as the shared
+    systems are."""
     path = Path(os.fspath(path))
     try:
         return _decode(_read_entries(path))
@@ -172,7 +191,7 @@ def load_model(path) -> tuple[GaussianHSMM, LinearSystems | None, dict]:
 # --------------------------------------------------------------------------------------------
 
 
-def _entries(hsmm, systems, metadata) -> dict[str, np.ndarray]:
+def _entries(hsmm, systems, metadata, banks=None) -> dict[str, np.ndarray]:
     """The archive entries of a model (checked by _decode before writing)."""
     if not isinstance(hsmm, GaussianHSMM):
         raise _Invalid(f"hsmm must be a GaussianHSMM, got {type(hsmm).__name__}")
@@ -181,7 +200,16 @@ def _entries(hsmm, systems, metadata) -> dict[str, np.ndarray]:
         raise _Invalid(f"the HSMM is not fitted (missing {', '.join(missing)}); fit it or use from_params")
     if systems is not None and not isinstance(systems, LinearSystems):
         raise _Invalid(f"systems must be a LinearSystems or None, got {type(systems).__name__}")
-    out = {"format": np.array(FORMAT), "version": np.array(VERSION, dtype=np.int64)}
+    banks = dict(banks or {})
+    if banks and systems is None:
+        raise _Invalid("banks need the shared systems")
+    for name, bank in banks.items():
+        if name not in BANK_MECHANISMS:
+            raise _Invalid(f"unknown bank {name!r}; valid: {', '.join(BANK_MECHANISMS)}")
+        if not isinstance(bank, LinearSystems):
+            raise _Invalid(f"bank {name} must be a LinearSystems, got {type(bank).__name__}")
+    version = BANKS_VERSION if banks else VERSION
+    out = {"format": np.array(FORMAT), "version": np.array(version, dtype=np.int64)}
     for name in _HSMM_ARRAYS:
         out[name] = _float_array(f"hsmm.{name}_", getattr(hsmm, name + "_"))
     out["dmax"] = _int_scalar("hsmm.dmax_", hsmm.dmax_)
@@ -191,27 +219,37 @@ def _entries(hsmm, systems, metadata) -> dict[str, np.ndarray]:
     if mean_length is not None:
         out["mean_length"] = _float_array("hsmm.mean_length_", mean_length, ndim=0)
     if systems is not None:
-        for name in _SYSTEM_ARRAYS:
-            attr = name[len("systems_"):]
-            out[name] = _float_array(f"systems.{attr}", getattr(systems, attr))
-        out["systems_eps"] = _float_array("systems.eps", systems.eps, ndim=0)
-        if not isinstance(systems.solver, str):
-            raise _Invalid(f"systems.solver must be a str, got {type(systems.solver).__name__}")
-        out["systems_solver"] = np.array(systems.solver)
-        if systems.goal is not None:
-            out["systems_goal"] = _float_array("systems.goal", systems.goal, ndim=1)
-        if systems.lyapunov is not None:
-            out["systems_lyapunov"] = _float_array("systems.lyapunov", systems.lyapunov, ndim=2)
-        if systems.capture_radius:
-            out["systems_capture"] = _float_array("systems.capture_radius", systems.capture_radius, ndim=0)
-        if systems.step is not None:
-            out["systems_step"] = _float_array("systems.step", systems.step, ndim=0)
-        if systems.metric is not None:
-            out["systems_metric"] = _float_array("systems.metric", systems.metric, ndim=2)
-        if systems.order != 1:
-            out["systems_order"] = _int_scalar("systems.order", systems.order)
+        out.update(_system_entries(systems, "systems"))
+    for name, bank in banks.items():
+        out.update({f"bank_{name}__{key}": value
+                    for key, value in _system_entries(bank, f"banks[{name!r}]").items()})
     for name, value in out.items():   # plain data only: nothing np.savez would pickle
         assert value.dtype.kind in "fiuU", (name, value.dtype)
+    return out
+
+
+def _system_entries(systems, label: str) -> dict[str, np.ndarray]:
+    """The ``systems_*`` entries of one LinearSystems (``label`` names it in errors)."""
+    out = {}
+    for name in _SYSTEM_ARRAYS:
+        attr = name[len("systems_"):]
+        out[name] = _float_array(f"{label}.{attr}", getattr(systems, attr))
+    out["systems_eps"] = _float_array(f"{label}.eps", systems.eps, ndim=0)
+    if not isinstance(systems.solver, str):
+        raise _Invalid(f"{label}.solver must be a str, got {type(systems.solver).__name__}")
+    out["systems_solver"] = np.array(systems.solver)
+    if systems.goal is not None:
+        out["systems_goal"] = _float_array(f"{label}.goal", systems.goal, ndim=1)
+    if systems.lyapunov is not None:
+        out["systems_lyapunov"] = _float_array(f"{label}.lyapunov", systems.lyapunov, ndim=2)
+    if systems.capture_radius:
+        out["systems_capture"] = _float_array(f"{label}.capture_radius", systems.capture_radius, ndim=0)
+    if systems.step is not None:
+        out["systems_step"] = _float_array(f"{label}.step", systems.step, ndim=0)
+    if systems.metric is not None:
+        out["systems_metric"] = _float_array(f"{label}.metric", systems.metric, ndim=2)
+    if systems.order != 1:
+        out["systems_order"] = _int_scalar(f"{label}.order", systems.order)
     return out
 
 
@@ -321,12 +359,12 @@ def _read_entries(path: Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise _Invalid("not a file")
     try:
-        return read_npz(path, _KNOWN_FILES)
+        return read_npz(path, _KNOWN_FILES, max_members=len(_KNOWN_FILES))
     except ArchiveError as err:
         raise _Invalid(str(err)) from None
 
 
-def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems | None, dict]:
+def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems | None, dict, dict]:
     """Validate the entries and build the model; raises _Invalid naming the problem."""
     _check_header(entries)
     missing = [name for name in _REQUIRED if name not in entries]
@@ -368,7 +406,43 @@ def _decode(entries: dict[str, np.ndarray]) -> tuple[GaussianHSMM, LinearSystems
         hsmm.mean_length_ = mean_length
 
     systems = _load_systems(entries, arrays) if present else None
-    return hsmm, systems, metadata
+    banks = _load_banks(entries, arrays["means"], systems)
+    return hsmm, systems, metadata, banks
+
+
+def _load_banks(entries, means, systems) -> dict[str, LinearSystems]:
+    """The ``bank_<m>__`` entries, each group checked as the shared systems, with their goal and order."""
+    banks = {}
+    for name in BANK_MECHANISMS:
+        prefix = f"bank_{name}__"
+        sub = {key[len(prefix):]: value for key, value in entries.items() if key.startswith(prefix)}
+        if not sub:
+            continue
+        if systems is None:
+            raise _Invalid(f"bank {name} without the shared linear systems")
+        if int(_scalar(entries, "version", "iu", "an integer")) < BANKS_VERSION:
+            raise _Invalid(f"bank {name} needs format version {BANKS_VERSION}")
+        try:
+            missing = [key for key in _SYSTEM_KEYS if key not in sub]
+            if missing:
+                raise _Invalid(f"missing entries: {', '.join(missing)}")
+            arrays = {key: _real_array(sub, key) for key in _SYSTEM_ARRAYS + tuple(k for k in _SYSTEM_OPTIONAL if k in sub)}
+            _check_shapes(dict(arrays, means=means))
+            for key, arr in arrays.items():
+                if not np.all(np.isfinite(arr)):
+                    raise _Invalid(f"{key} contains NaN or inf")
+                if key in _SYSTEM_ARRAYS + ("systems_goal",) and arr.size and np.abs(arr).max() > _MAX_ABS:
+                    raise _Invalid(f"{key} has entries beyond +-{_MAX_ABS:g}")
+            bank = _load_systems(sub, arrays)
+            if bank.order != systems.order:
+                raise _Invalid(f"order {bank.order} differs from the shared systems' {systems.order}")
+            if (bank.goal is None) != (systems.goal is None) or (
+                    bank.goal is not None and not np.allclose(bank.goal, systems.goal, rtol=1e-12, atol=1e-12)):
+                raise _Invalid("its goal differs from the shared systems'")
+        except _Invalid as err:
+            raise _Invalid(f"bank {name}: {err}") from None
+        banks[name] = bank
+    return banks
 
 
 def _check_ranges(arrays, dmax: int) -> None:

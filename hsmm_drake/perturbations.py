@@ -427,7 +427,7 @@ def perturbed_rollout(skill, weighting, perturbation=None, x0=None, n_steps: int
         acting[s.first:min(s.last, n_steps) + 1] = k
     D, K = skill.systems.n_dims, skill.n_states
     X, H = np.empty((n_steps, D)), np.empty((n_steps, K))
-    velocity = skill.systems.velocity_one
+    velocity = skill.systems_for(weighting).velocity_one
     motion = None                              # last nonzero velocity command
     plan = {}                                  # interval index -> what the item does at its steps
     for n in range(n_steps):

@@ -1,4 +1,4 @@
-"""A skill: one HSMM and one set of stable linear systems learned from demonstrations.
+"""A skill: one HSMM and stable linear systems learned from demonstrations.
 
 ``Skill.fit(demos, dt)`` learns the output Gaussians, durations and transitions shared by every
 weighting mechanism (the paper's protocol), and K linear systems that make the movement arrive
@@ -7,8 +7,10 @@ kinematic point, ``x_{n+1} = x_n + dt * sum_i h_i (A_i x_n + b_i)``, optionally 
 step intervals; it equals the Drake diagram weighter -> bank -> point step for step. By default
 the state is (position, velocity) and the systems drive the acceleration (``order=2``, the
 paper's footnote 1; :mod:`hsmm_drake.learning.second_order`); ``order=1`` is the paper's
-position-only state, which the robot tasks use. What follows is written for the first order and
-holds on the full state at the second.
+position-only state, which the robot tasks use. At the second order each weighting may also
+drive K systems of its own, fitted to the weights it computes along the demonstrations
+(``banks="auto"``, :mod:`hsmm_drake.banks`). What follows is written for the first order and
+holds on the full state at the second, for every set of systems.
 
 Stability formulations (``stability=``):
 
@@ -65,6 +67,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _rollout_kernel
+from .banks import BANK_MECHANISMS, BANKS, choose_banks
 from .learning import GaussianHSMM, select_n_states
 from .learning._em import TOL as HSMM_TOL
 from .learning.model_selection import CRITERIA
@@ -128,6 +132,9 @@ class Skill:
         time_centres, time_widths: (K,) steps: where the TIME weighting's kernels sit and their
             standard deviations, from when each state is occupied in the demonstrations
             (:func:`state_timing`); None: the paper's equal spacing.
+        banks: mechanism name -> :class:`~hsmm_drake.learning.stable_ds.LinearSystems` fitted
+            to the weights that mechanism computes along the demonstrations
+            (:mod:`hsmm_drake.banks`); a named weighting without an entry uses ``systems``.
     """
 
     hsmm: GaussianHSMM
@@ -142,6 +149,7 @@ class Skill:
     order: int = 1
     time_centres: np.ndarray | None = None
     time_widths: np.ndarray | None = None
+    banks: dict = field(default_factory=dict)
 
     # -- learning -------------------------------------------------------------------------------
     @classmethod
@@ -151,7 +159,7 @@ class Skill:
             form: str = DEFAULT_HSMM_FORM, order: int | None = None, velocity_spread: float = 3.0,
             time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
-            candidates=None, omega: float | None = None) -> "Skill":
+            candidates=None, omega: float | None = None, banks: str | None = None) -> "Skill":
         """Learn a skill from demonstrations of any lengths.
 
         Args:
@@ -203,6 +211,16 @@ class Skill:
                 ``OMEGA_FACTORS`` per mean duration by the constrained cost
                 (``fit_report["omega"]`` says which). The search over K fixes it at the first
                 candidate's choice.
+            banks: "auto" (each of :data:`hsmm_drake.banks.BANK_MECHANISMS` gets linear systems
+                fitted to the weights it computes along the demonstrations, kept where they
+                reproduce better than the shared systems and arrive as well; :mod:`hsmm_drake.banks`),
+                "per_weighting" (kept always), a tuple of mechanism names (those keep their
+                own, always) or "shared" (one set of systems for every weighting, the
+                paper's). None (the default): "auto" at the second order, "shared" at the
+                first, whose experiments compare the weightings on one set of systems.
+                ``fit_report["banks"]`` says what was measured and kept. With
+                ``n_states="auto"`` and own systems, the search scores each candidate with
+                the own systems of :data:`SEARCH_BANKS`.
 
         Returns:
             The skill; ``skill.fit_report`` says what was measured and chosen.
@@ -214,7 +232,7 @@ class Skill:
             kwargs = dict(stability=stability, eps=eps, formulation=formulation, attractors=attractors,
                           capture=capture, form=form, velocity_spread=velocity_spread, time_kernels=time_kernels,
                           terminal_rate=terminal_rate, auto_tolerance=auto_tolerance, hsmm_options=hsmm_options,
-                          candidates=candidates)
+                          candidates=candidates, banks=banks)
             try:
                 return cls.fit(demos, dt, n_states, order=2, omega=omega, **kwargs)
             except (ValueError, StableFitError) as err:
@@ -234,6 +252,7 @@ class Skill:
             raise ValueError(f"unknown HSMM form {form!r}; valid forms: {', '.join(HSMM_FORMS)}")
         if isinstance(order, bool) or order not in ORDERS:
             raise ValueError(f"order must be 1 (position) or 2 (position and velocity), got {order!r}")
+        banks = ("auto" if order == 2 else "shared") if banks is None else _check_banks(banks)
         duration = float(np.mean([len(x) for x in demos])) * dt
         eps = 0.4 / duration if eps is None else eps
         terminal = eps if terminal_rate is None else max(eps, _check_rate(terminal_rate) / duration)
@@ -244,12 +263,14 @@ class Skill:
         report, warm = {}, None
         fit_options = dict(eps=eps, formulation=formulation, attractors=attractors, capture=capture, form=form,
                            order=order, velocity_spread=velocity_spread, time_kernels=time_kernels,
-                           terminal_rate=terminal_rate, hsmm_options=hsmm_options, omega=omega)   # for other K
+                           terminal_rate=terminal_rate, hsmm_options=hsmm_options, omega=omega,
+                           banks="shared")   # for other K: the search ranks them on the shared systems
         states = demos if order == 1 else [state_of(x, dt) for x in demos]
         if isinstance(n_states, str):
             if n_states == "auto":
                 n_states, table, warm = _states_by_reproduction(
-                    cls, demos, dt, AUTO_STATES if candidates is None else candidates, fit_options)
+                    cls, demos, dt, AUTO_STATES if candidates is None else candidates, fit_options,
+                    with_banks=banks != "shared")
                 report["n_states_table"] = table
             elif n_states in CRITERIA:
                 n_states, table = select_n_states(states, range(2, 13) if candidates is None else candidates,
@@ -272,7 +293,7 @@ class Skill:
         report.update(eps=eps, formulation=formulation, requested=stability, attractors=attractors, n_states=n_states,
                       order=order)
 
-        def make(kind):
+        def systems_of(kind, weights):
             inner = ([None] * (n_states - 1) if attractors == "free"
                      else [e[:len(goal)] for e in segment_ends(hsmm, states)[:-1]])
             if order == 2:
@@ -300,7 +321,10 @@ class Skill:
                 position_block = systems.contraction_metric[:len(goal), :len(goal)]
                 radius = capture * span * math.sqrt(float(np.linalg.eigvalsh(position_block)[0]))
                 systems = dataclasses.replace(systems, capture_radius=radius)
-            return cls(observer, systems, dt, start, n_steps, form, kind, demos, order=order,
+            return systems
+
+        def make(kind):
+            return cls(observer, systems_of(kind, weights), dt, start, n_steps, form, kind, demos, order=order,
                        time_centres=timing[0], time_widths=timing[1])
 
         if stability != "auto":
@@ -323,17 +347,33 @@ class Skill:
             report["arrives"] = {kind: a["arrived"] == a["of"] for kind, a in arrives.items()}
             if keep and good["via_points"] and not good["certified"]:
                 keep = False
-            elif not keep and good.get("certified", False) and not good["via_points"]:
+            elif not keep and good.get("certified", False) and not good["via_points"] and banks == "shared":
+                # (with banks, a mechanism whose via-point systems do not arrive gets certified
+                # systems of its own, and the others keep the more accurate via points)
                 keep = errors["certified"] <= auto_tolerance ** 2 * errors["via_points"]
             skill = candidates["certified" if keep else "via_points"]
         report["chosen"] = skill.stability
         if order == 2:
             report["omega"] = metric_frequency(skill.systems.metric, skill.n_positions)
+            if omega is None:       # every bank in the metric of the shared systems' frequency
+                omega = report["omega"]
+        if banks != "shared":
+            subset = _spread_subset(demos, AUTO_DEMOS)
+            skill.banks, report["banks"] = choose_banks(
+                skill, lambda h: systems_of(skill.stability, h), states, subset, banks,
+                arrival_mechanisms=BANK_MECHANISMS, min_travel=MIN_TRAVEL_RATIO, tolerance=auto_tolerance,
+                shared_arrives=ARRIVAL_MECHANISMS if report.get("arrives", {}).get(skill.stability) else (),
+                fit_certified=(lambda h: systems_of("certified", h))
+                if stability == "auto" and skill.stability != "certified" else None)
+            if banks == "auto" and "arrives" in report:
+                report["arrives_with_banks"] = all(row.get("arrives", True) for row in report["banks"].values())
+                report["costly_certified"] = [name for name, row in report["banks"].items() if row.get("costly")]
         skill.fit_report = report
-        if "n_states_table" in report and "arrives" in report and not report["arrives"].get(skill.stability, True):
-            # no formulation of this K both arrives and reproduces: another K of the search may
+        if "n_states_table" in report and not _arrives(report, skill.stability):
+            # no formulation of this K both arrives and reproduces (or a mechanism arrives only
+            # with certified systems that reproduce far worse): another K of the search may
             skill = _arriving_alternative(cls, demos, dt, skill, auto_tolerance,
-                                          dict(fit_options, auto_tolerance=auto_tolerance))
+                                          dict(fit_options, auto_tolerance=auto_tolerance, banks=banks))
         skill.fit_report["seconds"] = time.perf_counter() - t0
         return skill
 
@@ -353,9 +393,17 @@ class Skill:
         """Number of position coordinates D (the state has D x order coordinates)."""
         return self.systems.n_dims // self.order
 
+    def systems_for(self, weighting) -> LinearSystems:
+        """The linear systems a weighting drives: the mechanism's own bank (:attr:`banks`) for a
+        name that has one, or a weighting :meth:`weighting` made from such a name without
+        options; the shared ``systems`` otherwise."""
+        name = weighting if isinstance(weighting, str) else getattr(weighting, "bank_name", None)
+        return self.banks.get(name, self.systems) if isinstance(name, str) else self.systems
+
     def weighting(self, weighting, **options) -> Weighting:
         """A fresh weighting: a name of :data:`hsmm_drake.weighting.MECHANISMS` (with options) or
-        a :class:`~hsmm_drake.weighting.Weighting`, which is reset and returned."""
+        a :class:`~hsmm_drake.weighting.Weighting`, which is reset and returned. Made from a name
+        without options, it drives that mechanism's bank (:meth:`systems_for`)."""
         if isinstance(weighting, Weighting):
             if options:
                 raise ValueError("options are only for a weighting given by name")
@@ -366,6 +414,7 @@ class Skill:
             return weighting
         if not isinstance(weighting, str):
             raise TypeError(f"weighting must be a mechanism name or a Weighting, got {type(weighting).__name__}")
+        bank_name = None if options else weighting       # the mechanism as its own bank was fitted to it
         if weighting in ("hsmm", "thsmm", "generalized"):
             options.setdefault("form", self.form)
         if weighting == "time":
@@ -373,7 +422,23 @@ class Skill:
             if self.time_centres is not None and "centres" not in options:
                 options["centres"] = self.time_centres
                 options.setdefault("sigma", self.time_widths)
-        return make_weighting(weighting, self.hsmm, **options)
+        made = make_weighting(weighting, self.hsmm, **options)
+        made.bank_name = bank_name
+        return made
+
+    def _filter(self, weighting) -> Weighting:
+        """:meth:`weighting` for a rollout: a mechanism name's filter is built once (building one
+        costs more than a short rollout) and reset for every rollout; rebuilt if the HSMM, the
+        form or the timing was replaced."""
+        if not isinstance(weighting, str):
+            return self.weighting(weighting)
+        key = (self.hsmm, self.time_centres, self.time_widths, self.form, self.n_steps)
+        cached = self.__dict__.setdefault("_filters", {}).get(weighting)
+        if cached is None or any(a is not b for a, b in zip(cached[0][:3], key)) or cached[0][3:] != key[3:]:
+            cached = self._filters[weighting] = (key, self.weighting(weighting))
+        else:
+            cached[1].reset()
+        return cached[1]
 
     def rollout(self, weighting, x0=None, n_steps: int | None = None, hold=None) -> tuple[np.ndarray, np.ndarray]:
         """Reproduce the movement with a kinematic point; returns positions X (n, D), weights H (n, K).
@@ -390,25 +455,30 @@ class Skill:
             n_steps: number of steps (default: the demonstrations' mean length).
             hold: sequence of (first, last) step intervals during which the point is held.
         """
-        w = self.weighting(weighting)
+        w = self._filter(weighting)
         D = self.n_positions
         x = self.start.copy() if x0 is None else _check_point(x0, D, "x0")
         n_steps = self.n_steps if n_steps is None else _check_count(n_steps, "n_steps")
         held = np.zeros(n_steps + 1, dtype=bool)
         for first, last in _check_holds(hold):
             held[first:min(last, n_steps) + 1] = True
-        return self._integrate(w, x, n_steps, held)
+        return self._integrate(w, x, n_steps, held, systems=self.systems_for(weighting))
 
-    def _integrate(self, w, x, n_steps, held, settled: float = 0.0):
-        """The loop of :meth:`rollout` from position x; with ``settled`` > 0 it stops early once
-        the state is that close to the goal in the systems' metric (X and H are then shorter)."""
+    def _integrate(self, w, x, n_steps, held, settled: float = 0.0, systems: LinearSystems | None = None):
+        """The loop of :meth:`rollout` from position x, driving ``systems`` (default: the shared
+        ones); with ``settled`` > 0 it stops early once the state is that close to the goal in
+        the systems' metric (X and H are then shorter)."""
         D = self.n_positions
+        systems = self.systems if systems is None else systems
         if self.order == 2:
             x = np.concatenate([x, np.zeros(D)])
-        X, H = np.empty((n_steps, D)), np.empty((n_steps, self.n_states))
-        into, dt, f = self.systems.velocity_into, self.dt, np.empty(self.systems.n_dims)
-        goal, M = self.systems.goal, self.systems.contraction_metric
         w.check_position(x)
+        fast = _rollout_kernel.rollout(w, x, n_steps, held, settled, systems, self.order, self.dt)
+        if fast is not None:                        # the same loop, compiled
+            return fast
+        X, H = np.empty((n_steps, D)), np.empty((n_steps, self.n_states))
+        into, dt, f = systems.velocity_into, self.dt, np.empty(systems.n_dims)
+        goal, M = systems.goal, systems.contraction_metric
         for n in range(n_steps):
             if not math.isfinite(x.sum()):
                 w.check_position(x)                 # names the problem
@@ -455,14 +525,16 @@ class Skill:
         return {"rmse": float(np.mean(errors)), "travel_ratio": float(np.median(ratios))}
 
     def arrival_check(self, mechanisms=ARRIVAL_MECHANISMS, demos=None, displaced: int = 8,
-                      horizon: float = 3.0, tolerance: float = 0.01) -> dict:
-        """Whether rollouts end at the goal: from each demonstration's start and from ``displaced``
+                      horizon: float = 3.0, tolerance: float = 0.01, hold: bool = True) -> dict:
+        """Whether rollouts end at the goal: from each demonstration's start, from ``displaced``
         starts at a quarter of the span from the default start (2-D: evenly round a circle;
-        otherwise along the axes, both ways, then the diagonals), each for ``horizon`` times the
-        movement's length; a rollout arrives when it ends within ``tolerance`` of the span (the
-        diagonal of the demonstrations' bounding box) from the goal. A rollout stops early once
-        it is inside half the capture ball and close enough in the systems' metric that it cannot
-        leave the tolerance again. Returns ``arrived`` and ``of`` (counts) and ``worst``, the
+        otherwise along the axes, both ways, then the diagonals) and, with ``hold``, from the
+        default start held still over the middle third of the movement's length (steps T // 3
+        to 2 T // 3), each for ``horizon`` times the movement's length; a rollout arrives when it
+        ends within ``tolerance`` of the span (the diagonal of the demonstrations' bounding box)
+        from the goal. A rollout without a hold stops early once it is inside half the capture
+        ball and close enough in the systems' metric that it cannot leave the tolerance again.
+        Returns ``arrived`` and ``of`` (counts) and ``worst``, the
         largest distance over the span where a rollout stopped. Stops at the first rollout that
         does not arrive (``arrived`` is then a lower bound)."""
         demos = self.demos if demos is None else demos
@@ -474,21 +546,27 @@ class Skill:
         starts = [d[0] for d in demos] + [self.start + 0.25 * span * u
                                           for u in _spread_directions(self.n_positions, displaced)]
         steps = max(2, int(round(horizon * self.n_steps)))
-        # half the capture ball is forward invariant and the metric distance does not grow in it:
-        # a rollout inside it and within tolerance there stays within tolerance
-        M = self.systems.contraction_metric
-        low = 1.0 if M is None else float(np.linalg.eigvalsh(M)[0])
-        settled = min(0.5 * self.systems.capture_radius, tolerance * span * math.sqrt(low))
         no_hold = np.zeros(steps + 1, dtype=bool)
+        runs = [(x0, no_hold) for x0 in starts]
+        if hold:
+            held = no_hold.copy()
+            held[self.n_steps // 3:min(2 * self.n_steps // 3, steps) + 1] = True
+            runs.append((self.start, held))
         arrived, worst = 0, 0.0
         for name in mechanisms:
-            for x0 in starts:
-                X, _ = self._integrate(self.weighting(name), _check_point(x0, self.n_positions, "start"),
-                                       steps, no_hold, settled)
+            # half the capture ball is forward invariant and the metric distance does not grow in
+            # it: a rollout inside it and within tolerance there stays within tolerance
+            systems = self.systems_for(name)
+            M = systems.contraction_metric
+            low = 1.0 if M is None else float(np.linalg.eigvalsh(M)[0])
+            settled = min(0.5 * systems.capture_radius, tolerance * span * math.sqrt(low))
+            for x0, held in runs:
+                X, _ = self._integrate(self._filter(name), _check_point(x0, self.n_positions, "start"),
+                                       steps, held, settled if held is no_hold else 0.0, systems)
                 distance = float(np.linalg.norm(X[-1] - self.goal)) / span
                 worst = max(worst, distance)
                 if not distance <= tolerance:
-                    return {"arrived": arrived, "of": len(starts) * len(mechanisms), "worst": worst}
+                    return {"arrived": arrived, "of": len(runs) * len(mechanisms), "worst": worst}
                 arrived += 1
         return {"arrived": arrived, "of": arrived, "worst": worst}
 
@@ -497,7 +575,7 @@ class Skill:
 
         With x0 the default start, S = sigma R is the rotation and uniform scaling that maps
         ``old goal - x0`` to ``goal - x0`` (a translation when the old goal is the start). Every
-        part moves with it: Gaussians (``x0 + S (mu - x0)``, ``S Sigma S^T``) and systems
+        part moves with it (every bank of :attr:`banks` as the shared systems): Gaussians (``x0 + S (mu - x0)``, ``S Sigma S^T``) and systems
         (``A_i <- R A_i R^T``, the field ``S f(S^-1 (x - x0) + x0)``); the certificate's metric
         becomes ``R P R^T`` and the capture radius scales by sigma. A reproduction of the moved
         skill is the image of a reproduction of this one, for every weighting (GMM weights at
@@ -511,13 +589,14 @@ class Skill:
         here = self.goal[:D]
         old, new = here - x0, goal - x0
         hsmm = copy.deepcopy(self.hsmm)
-        sy = self.systems
         full = np.concatenate([goal, np.zeros(self.systems.n_dims - D)])
         if np.linalg.norm(old) <= 1e-12 * max(1.0, np.linalg.norm(new)):
             shift = np.zeros(self.systems.n_dims)
             shift[:D] = goal - here                       # start = goal: translate everything
             hsmm.means_ = self.hsmm.means_ + shift
-            systems = sy.transformed(np.eye(len(shift)), 1.0, shift=shift)
+
+            def carry(sy):
+                return sy.transformed(np.eye(len(shift)), 1.0, shift=shift)
         else:
             sigma = np.linalg.norm(new) / np.linalg.norm(old)
             R = np.kron(np.eye(self.order), rotation_between(old, new))   # positions and velocities alike
@@ -525,13 +604,20 @@ class Skill:
             centre = np.concatenate([x0, np.zeros(self.systems.n_dims - D)])
             hsmm.means_ = centre + (self.hsmm.means_ - centre) @ S.T
             hsmm.covars_ = np.einsum("ij,kjl,ml->kim", S, self.hsmm.covars_, S)
-            systems = sy.transformed(R, sigma, centre=centre)
-        b = systems.b.copy()
-        pinned = slice(None) if systems.certified else slice(-1, None)
-        b[pinned] = -np.einsum("kij,j->ki", systems.A[pinned], full)      # attractors exactly on the goal
-        return Skill(hsmm, systems.with_offsets(b, full), self.dt, self.start.copy(), self.n_steps,
+
+            def carry(sy):
+                return sy.transformed(R, sigma, centre=centre)
+
+        def moved(sy):
+            systems = carry(sy)
+            b = systems.b.copy()
+            pinned = slice(None) if systems.certified else slice(-1, None)
+            b[pinned] = -np.einsum("kij,j->ki", systems.A[pinned], full)      # attractors exactly on the goal
+            return systems.with_offsets(b, full)
+
+        return Skill(hsmm, moved(self.systems), self.dt, self.start.copy(), self.n_steps,
                      self.form, self.stability, [], dict(self.fit_report, moved_goal=goal.tolist()), self.order,
-                     self.time_centres, self.time_widths)
+                     self.time_centres, self.time_widths, {name: moved(sy) for name, sy in self.banks.items()})
 
     # -- Drake and files ------------------------------------------------------------------------
     def policy(self, weighting, sampled: bool = False, period: float | None = None):
@@ -549,7 +635,7 @@ class Skill:
         builder = DiagramBuilder()
         weighter = builder.AddNamedSystem("weighter", HsmmWeighter(self.weighting(weighting),
                                                                    period or self.dt, sampled=sampled))
-        bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(self.systems))
+        bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(self.systems_for(weighting)))
         builder.Connect(weighter.GetOutputPort("weights"), bank.GetInputPort("weights"))
         if self.order == 1:
             builder.ExportInput(weighter.GetInputPort("position"), "position")
@@ -571,7 +657,7 @@ class Skill:
         return diagram
 
     def save(self, path, metadata: dict | None = None) -> Path:
-        """Write the skill to a validated model file (:func:`hsmm_drake.io.save_model`)."""
+        """Write the skill, with its banks, to a validated model file (:func:`hsmm_drake.io.save_model`)."""
         from .io import save_model
 
         meta = dict(metadata or {})
@@ -580,14 +666,14 @@ class Skill:
         if self.time_centres is not None:
             meta["skill"]["time_centres"] = np.asarray(self.time_centres, float).tolist()
             meta["skill"]["time_widths"] = np.asarray(self.time_widths, float).tolist()
-        return save_model(path, self.hsmm, self.systems, meta)
+        return save_model(path, self.hsmm, self.systems, meta, self.banks)
 
     @classmethod
     def load(cls, path) -> "Skill":
         """Read a skill written by :meth:`save`."""
-        from .io import ModelFileError, load_model
+        from .io import ModelFileError, load_model_with_banks
 
-        hsmm, systems, meta = load_model(path)
+        hsmm, systems, meta, banks = load_model_with_banks(path)
         info = meta.get("skill")
         if systems is None or not isinstance(info, dict):
             raise ModelFileError(f"{path}: holds no linear systems or no skill record (not written by Skill.save)")
@@ -612,7 +698,7 @@ class Skill:
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f"{path}: malformed skill record ({err})") from None
         return cls(hsmm, systems, dt, start, n_steps, form, stability, order=order, time_centres=timing[0],
-                   time_widths=timing[1])
+                   time_widths=timing[1], banks=banks)
 
 
 AUTO_DEMOS = 5
@@ -646,7 +732,7 @@ tests/benchmarks/bench_lasa.py, stopping at the first such candidate cost GMM 0.
 against the best K of each shape; waiting for a second one, 0.01x)."""
 
 
-def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, list]:
+def _states_by_reproduction(cls, demos, dt, candidates, options, with_banks: bool = False) -> tuple[int, list]:
     """The number of states after which reproducing the demonstrations stops improving.
 
     Candidates are tried in increasing order, each a skill with via-point systems learned from
@@ -676,7 +762,8 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
         if best is not None and samples < per_state * k:
             break
         try:
-            skill = cls.fit(demos, dt, k, stability="via_points", **dict(options, hsmm_options=search_hsmm))
+            skill = cls.fit(demos, dt, k, stability="via_points", **dict(
+                options, hsmm_options=search_hsmm, banks=SEARCH_BANKS if with_banks else "shared"))
         except (ValueError, StableFitError) as err:
             table.append({"n_states": k, "error": str(err)})
             if best is None:
@@ -688,7 +775,7 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
             queue = []                            # a fallback: the first that fits is kept
         if options["order"] == 2 and options.get("omega") is None:
             options = dict(options, omega=skill.fit_report["omega"])   # one metric for every candidate
-        rmse = skill.reproduction_check(AUTO_STATE_MECHANISMS, demos=scored)["rmse"]
+        rmse = _search_score(skill, scored)
         table.append({"n_states": k, "rmse": rmse})
         improved = best is None or rmse < (1.0 - AUTO_IMPROVEMENT) * best[1]
         if best is None or rmse < best[1]:
@@ -704,6 +791,42 @@ def _states_by_reproduction(cls, demos, dt, candidates, options) -> tuple[int, l
     return best[0], table, best[2]
 
 
+SEARCH_BANKS = ("gmm", "hmm", "hsmm")
+"""The mechanisms whose own systems the search over K fits (and scores with the better of their
+own and the shared): the space-driven weightings, whose executed weights depart most from the
+posteriors; the time-driven ones keep the shared systems there (the search runs one fit per
+candidate, and each set of systems is one more constrained fit)."""
+
+
+def _check_banks(banks):
+    """A name of BANKS, or a tuple of names of BANK_MECHANISMS (those keep their own systems)."""
+    if isinstance(banks, str):
+        if banks not in BANKS:
+            raise ValueError(f"unknown banks {banks!r}; valid: {', '.join(BANKS)} or a tuple of mechanism names")
+        return banks
+    if isinstance(banks, (tuple, list)) and banks and all(isinstance(b, str) for b in banks):
+        unknown = [b for b in banks if b not in BANK_MECHANISMS]
+        if unknown:
+            raise ValueError(f"banks: no own systems for {', '.join(map(repr, unknown))}; "
+                             f"valid: {', '.join(BANK_MECHANISMS)}")
+        return tuple(banks)
+    raise ValueError(f"banks must be one of {', '.join(BANKS)} or a tuple of mechanism names, got {banks!r}")
+
+
+def _search_score(skill, demos) -> float:
+    """A candidate's score: the mean over ``AUTO_STATE_MECHANISMS`` of the time-aligned RMSE of
+    the rollouts from the starts of ``demos``, each mechanism with the better of its own
+    systems and the shared ones (what ``banks="auto"`` would choose between)."""
+    shared = dataclasses.replace(skill, banks={}) if skill.banks else skill
+    scores = []
+    for name in AUTO_STATE_MECHANISMS:
+        rmse = shared.reproduction_check((name,), demos=demos)["rmse"]
+        if name in skill.banks:
+            rmse = min(rmse, skill.reproduction_check((name,), demos=demos)["rmse"])
+        scores.append(rmse)
+    return float(np.mean(scores))
+
+
 def _arriving_alternative(cls, demos, dt, skill, tolerance, options) -> "Skill":
     """``skill`` (K from the search, stability "auto") does not arrive: the first other candidate
     of the search, best score first among those within ``tolerance`` of the best, whose skill
@@ -717,7 +840,7 @@ def _arriving_alternative(cls, demos, dt, skill, tolerance, options) -> "Skill":
         if row["n_states"] == skill.n_states or row["rmse"] > tolerance * best:
             continue
         other = cls.fit(demos, dt, row["n_states"], stability="auto", **options)
-        arrives = other.fit_report["arrives"].get(other.stability, True)
+        arrives = _arrives(other.fit_report, other.stability)
         tried.append({"n_states": row["n_states"], "stability": other.stability, "arrives": arrives})
         if arrives:
             other.fit_report.update(n_states_table=table, n_states_for_arrival=tried,
@@ -725,6 +848,15 @@ def _arriving_alternative(cls, demos, dt, skill, tolerance, options) -> "Skill":
             return other
     skill.fit_report["n_states_for_arrival"] = tried
     return skill
+
+
+def _arrives(report, stability) -> bool:
+    """Whether a skill of ``stability="auto"`` arrives, by its fit report; with banks, every
+    mechanism arrives and none only with certified systems far less accurate than its via points
+    (``costly_certified``)."""
+    if "arrives_with_banks" in report:
+        return report["arrives_with_banks"] and not report.get("costly_certified")
+    return report.get("arrives", {}).get(stability, True)
 
 
 def _fit_hsmm(n_states, hsmm_options, states, warm) -> GaussianHSMM:

@@ -25,9 +25,13 @@ def _literal_end_distances(skill, demos, mechanisms, horizon=3.0):
     s = span(demos)
     angles = 2 * np.pi * np.arange(8) / 8
     starts = [x[0] for x in demos] + [skill.start + 0.25 * s * np.array([np.cos(a), np.sin(a)]) for a in angles]
-    steps = int(round(horizon * skill.n_steps))
-    return [float(np.linalg.norm(skill.rollout(m, x0, steps)[0][-1] - skill.goal)) / s
-            for m in mechanisms for x0 in starts]
+    steps, T = int(round(horizon * skill.n_steps)), skill.n_steps
+    out = []
+    for m in mechanisms:
+        ends = [skill.rollout(m, x0, steps)[0][-1] for x0 in starts]
+        ends.append(skill.rollout(m, None, steps, hold=[(T // 3, 2 * T // 3)])[0][-1])    # held a third
+        out += [float(np.linalg.norm(x - skill.goal)) / s for x in ends]
+    return out
 
 
 def test_arrival_check_counts_what_a_literal_loop_counts(hook, tmp_path):
@@ -128,3 +132,22 @@ def test_auto_takes_another_number_of_states_when_the_skill_does_not_arrive(monk
     skill = Skill.fit(demos, dt, "auto", candidates=(4, 5, 6), order=1)
     tried = skill.fit_report["n_states_for_arrival"]
     assert skill.n_states == 4 and [(row["n_states"], row["arrives"]) for row in tried] == [(6, False)]
+
+
+def test_with_banks_certified_systems_for_all_are_not_bought_with_arrival(monkeypatch):
+    """With a set of systems per weighting, via-point systems that do not arrive do not give every
+    weighting the certified systems: the mechanisms that do not arrive get certified systems of
+    their own instead (tests/test_banks.py), and the shared ones stay the more accurate."""
+    demos, dt = make_shape("hook", n_demos=3, n_samples=60, dt=0.03)
+
+    def fake_arrival(self, *args, **kwargs):
+        ok = self.stability == "certified"
+        return {"arrived": 10 if ok else 3, "of": 10, "worst": 0.0 if ok else 0.5}
+
+    def fake_reproduction(self, *args, **kwargs):
+        return {"rmse": 1.4 if self.stability == "certified" else 1.0, "travel_ratio": 1.0}
+
+    monkeypatch.setattr(Skill, "arrival_check", fake_arrival)
+    monkeypatch.setattr(Skill, "reproduction_check", fake_reproduction)
+    assert Skill.fit(demos, dt, 4, order=2, banks="shared").stability == "certified"
+    assert Skill.fit(demos, dt, 4, order=2, banks="auto").stability == "via_points"

@@ -56,6 +56,9 @@ class _Constant:
     def weighting(self, _):
         return SimpleNamespace(step=lambda x: np.ones(1))
 
+    def systems_for(self, _):
+        return self.systems
+
 
 def test_point_rules_push_slow_down_displacement():
     s = _Constant([1.0, 0.0], dt=0.1, n_steps=100)              # moves 0.1 per step along +x

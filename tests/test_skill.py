@@ -258,3 +258,21 @@ def test_lasa_protocol_targets_on_two_shapes(shape):
         assert m["moved_goal_end_distance_max"] < 0.5, name
     for name in ("hsmm", "thsmm"):
         assert result["mechanisms"][name]["rmse"] < 2 * dmp, name
+
+
+def test_the_benchmark_letters_are_drawn_from_rest_to_rest():
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        from _letters import NAMES, make_letter
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    for name in NAMES:
+        demos, dt = make_letter(name, n_demos=3)
+        again, _ = make_letter(name, n_demos=3)
+        assert dt == 0.01 and len(demos) == 3 and all(x.shape == (200, 2) for x in demos), name
+        assert all(np.array_equal(x, y) for x, y in zip(demos, again)), name
+        for x in demos:
+            speed = np.linalg.norm(np.diff(x, axis=0), axis=1) / dt
+            assert np.abs(x).max() < 12.0 and speed[[0, -1]].max() < 0.05 * speed.max(), name
+    with pytest.raises(ValueError, match="unknown letter 'Q'"):
+        make_letter("Q")

@@ -53,6 +53,10 @@ def add_arguments(parser) -> None:
                                                                 "(default: 0.4 / mean demonstration duration)")
     parser.add_argument("--attractors", choices=("free", "segment_ends"), default="free",
                         help="the via-point systems' own points (default: free)")
+    parser.add_argument("--banks", choices=("auto", "per_weighting", "shared"), default=None,
+                        help="linear systems of each weighting's own, fitted to the weights it executes: auto keeps "
+                             "them where they reproduce better (default at order 2); shared: one set for every "
+                             "weighting (the paper's; default at order 1)")
     parser.add_argument("--form", choices=("occupancy", "paper"), default="occupancy",
                         help="the HSMM form of the weightings named later (default: occupancy)")
     add_common(parser)
@@ -88,7 +92,7 @@ def run(args) -> int:
         f"{max(map(len, demos))} samples, dt = {dt:.6g} s")
     with progress_bar(1, "fit", "skill") as bar:
         skill = Skill.fit(demos, dt, args.states, stability=args.stability, eps=args.eps,
-                          attractors=args.attractors, form=args.form, order=args.order)
+                          attractors=args.attractors, form=args.form, order=args.order, banks=args.banks)
         bar.update(1)
     report = skill.fit_report
     errors = report.get("training_rmse")
@@ -96,6 +100,8 @@ def run(args) -> int:
         f"({'chosen by auto' if args.stability == 'auto' else 'as asked'}) in {number(report['seconds'])} s")
     if errors:
         say("  training RMSE: " + ", ".join(f"{k} {v:.4g}" for k, v in errors.items()))
+    if skill.banks:
+        say("  own systems for: " + ", ".join(sorted(skill.banks)))
     say(f"  durations (steps): " + ", ".join(f"{d:.1f}" for d in skill.hsmm.duration_means_))
     path = skill.save(args.output, {"source": [str(f) for f in args.files]})
     say(f"model: {path}")

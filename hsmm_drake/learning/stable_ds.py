@@ -309,8 +309,12 @@ class LinearSystems:
         A, b = carry(self.A, self.b)
         A_init, b_init = carry(self.A_init, self.b_init)
         goal = None if self.goal is None else c + sigma * R @ (self.goal - c)
-        P = None if self.lyapunov is None else R @ self.lyapunov @ R.T
-        M = None if self.metric is None else R @ self.metric @ R.T
+        def congruent(P):               # R P R^T, exactly symmetric (a model file checks it)
+            Q = R @ P @ R.T
+            return 0.5 * (Q + Q.T)
+
+        P = None if self.lyapunov is None else congruent(self.lyapunov)
+        M = None if self.metric is None else congruent(self.metric)
         return dataclasses.replace(self, A=A, b=b, A_init=A_init, b_init=b_init, goal=goal, lyapunov=P, metric=M,
                                    capture_radius=sigma * self.capture_radius)
 

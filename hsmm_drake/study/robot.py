@@ -43,7 +43,7 @@ def run_robot(task: str, config, skill, mechanism: str, options: dict, perturbat
     from ..systems.bank import LinearSystemBank
     from ..scenes.wam import build_wam_diagram
 
-    bank = LinearSystemBank.from_systems(skill.systems)
+    bank = LinearSystemBank.from_systems(skill.systems_for(None if options else mechanism))
     weighter = _weighter(skill, mechanism, options)
     if task == "melody":
         from ..scenes.melody import add_button_monitor, melody_scenario, melody_timing

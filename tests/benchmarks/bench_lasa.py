@@ -6,7 +6,9 @@ side with a DMP, a ProMP and time-driven GMR, in one run.
 
 Shapes: the 30 LASA shapes and ``own:<name>`` for the test shapes of :mod:`hsmm_drake.shapes`
 (retraced stem, closed loop, crossing, hook: 10 demonstrations of 200 samples, dt = 0.01 s);
-``--shapes all`` (the default) runs both, ``lasa`` or ``own`` one set.
+``--shapes all`` (the default) runs both, ``lasa`` or ``own`` one set. ``letters`` runs
+``letter:<X>``, one-stroke capitals of ``_letters.py`` (the pen slows down at corners instead of
+stopping), a validation set nothing was tuned on.
 
 Protocol (the usual one for LASA): the 7 demonstrations of a shape, resampled to T = 200 samples
 (``hsmm_drake.data.load_lasa``), are learned with :meth:`hsmm_drake.skill.Skill.fit`. Each
@@ -67,8 +69,18 @@ def own_shapes() -> list[str]:
     return [f"own:{name}" for name in SHAPES]
 
 
+def letter_shapes() -> list[str]:
+    from _letters import NAMES
+
+    return [f"letter:{name}" for name in NAMES]
+
+
 def load_shape(shape: str):
-    """(demos, dt) of a LASA shape (resampled to 200 samples) or of an ``own:`` test shape."""
+    """(demos, dt) of a LASA shape (resampled to 200 samples), an ``own:`` test shape or a ``letter:``."""
+    if shape.startswith("letter:"):
+        from _letters import make_letter
+
+        return make_letter(shape[7:])
     if shape.startswith("own:"):
         from hsmm_drake.shapes import make_shape
 
@@ -248,12 +260,20 @@ def summarise(results) -> dict:
                          not_arriving_3x=sorted({r["shape"] for r, x in zip(results, m)
                                                  if any(x[f"arrive_{k}"] < x[f"arrive_{k}_of"]
                                                         for k in ("start", "displaced", "hold"))}))
+            rows = [(r["shape"], r["fit_report"].get("banks", {}).get(name, {})) for r in results]
+            entry["banks"] = {   # Skill.fit(banks="auto"): what this mechanism drives, shape by shape
+                "own": int(sum(bool(b.get("kept")) and not b.get("certified") and "shared_capture_factor" not in b
+                               for _, b in rows)),
+                "wider_capture": [shape for shape, b in rows if "capture_factor" in b or "shared_capture_factor" in b],
+                "certified": [shape for shape, b in rows if b.get("certified")],
+                "of": len(rows)}
         summary[name] = entry
     single = [i for i, r in enumerate(results) if not r["shape"].startswith(("Multi_Models", "own:"))]
     summary["_single_shapes_rmse_mean"] = {
         name: float(np.mean([results[i]["mechanisms"][name]["rmse"] for i in single])) for name in names}
-    for group, members in (("lasa", [i for i, r in enumerate(results) if not r["shape"].startswith("own:")]),
-                           ("own", [i for i, r in enumerate(results) if r["shape"].startswith("own:")])):
+    for group, members in (("lasa", [i for i, r in enumerate(results) if ":" not in r["shape"]]),
+                           ("own", [i for i, r in enumerate(results) if r["shape"].startswith("own:")]),
+                           ("letters", [i for i, r in enumerate(results) if r["shape"].startswith("letter:")])):
         if members:
             summary[f"_ratio_to_dmp_mean_{group}"] = {
                 name: float(np.mean([results[i]["mechanisms"][name]["rmse"] / results[i]["mechanisms"]["dmp"]["rmse"]
@@ -289,7 +309,8 @@ def print_report(results, summary):
         print(f"{name:12s} {s['rmse_mean']:9.2f} {s['rmse_median']:7.2f} {s['sea_mean']:7.1f} {s['dtwd_mean']:7.1f}"
               f" {s['ratio_to_dmp_mean']:5.2f} {s['worst_ratio_to_dmp']:6.2f} {s['shapes_better_than_dmp']:5d}"
               f" {end} {s['moved_goal_end_distance_max']:9.3f}{extra}")
-    for key in ("_ratio_to_dmp_mean_per_shape", "_ratio_to_dmp_mean_lasa", "_ratio_to_dmp_mean_own"):
+    for key in ("_ratio_to_dmp_mean_per_shape", "_ratio_to_dmp_mean_lasa", "_ratio_to_dmp_mean_own",
+                "_ratio_to_dmp_mean_letters"):
         if key in summary:
             print(f"RMSE / DMP's, mean of per-shape ratios ({key[len('_ratio_to_dmp_mean_'):].replace('_', ' ')}):",
                   ", ".join(f"{k} {v:.2f}" for k, v in summary[key].items()))
@@ -299,6 +320,13 @@ def print_report(results, summary):
             print(f"  {name:12s} " + " / ".join(f"{s[f'arrive_{k}'][0]}/{s[f'arrive_{k}'][1]}"
                                               for k in ("start", "displaced", "hold"))
                   + f"   failing: {', '.join(s['not_arriving_3x']) or '-'}")
+    print("own systems (Skill.fit banks='auto'), shapes where each mechanism drives its own / a wider capture /"
+          " certified fallback:")
+    for name, s in summary.items():
+        if not name.startswith("_") and "banks" in s:
+            b = s["banks"]
+            print(f"  {name:12s} {b['own']}/{b['of']}   wider capture: {', '.join(b['wider_capture']) or '-'}"
+                  f"   certified: {', '.join(b['certified']) or '-'}")
     print("\nRMSE mean over the 26 single-model shapes:",
           ", ".join(f"{k} {v:.2f}" for k, v in summary["_single_shapes_rmse_mean"].items()))
     for name in ("gmm", "hsmm", "thsmm"):
@@ -323,7 +351,10 @@ def print_report(results, summary):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--shapes", default="all",
-                        help="comma-separated shapes (LASA names, own:<name>), or all (default), lasa, own")
+                        help="comma-separated shapes (LASA names, own:<name>, letter:<X>), or all (default), "
+                             "lasa, own, letters")
+    parser.add_argument("--banks", default=None, choices=("auto", "per_weighting", "shared"),
+                        help="Skill.fit banks (default: its default)")
     parser.add_argument("--order", type=int, default=None, choices=(1, 2), help="Skill.fit order (default: its default)")
     parser.add_argument("--n-states", default=None,
                         help="number of HSMM states K, or auto / bic / aic (default: Skill.fit's default)")
@@ -337,11 +368,14 @@ def main(argv=None):
                         help="processes over shapes (default: 2)")
     parser.add_argument("--json", type=Path, help="write the per-shape results and the summary here")
     args = parser.parse_args(argv)
-    groups = {"all": lasa_shapes() + own_shapes(), "lasa": lasa_shapes(), "own": own_shapes()}
+    groups = {"all": lasa_shapes() + own_shapes(), "lasa": lasa_shapes(), "own": own_shapes(),
+              "letters": letter_shapes()}
     shapes = groups.get(args.shapes) or args.shapes.split(",")
     fit_options = {"formulation": args.formulation, "auto_tolerance": args.auto_tolerance, "eps": args.eps}
     if args.order is not None:
         fit_options["order"] = args.order
+    if args.banks is not None:
+        fit_options["banks"] = args.banks
     if args.n_states is not None:
         fit_options["n_states"] = args.n_states if args.n_states in ("bic", "aic", "auto") else int(args.n_states)
     jobs = [(s, args.stability, fit_options) for s in shapes]
