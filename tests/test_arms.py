@@ -277,9 +277,10 @@ def test_cli_refuses_a_model_of_another_arm(tmp_path, capsys):
     path = Skill.fit(demos, 0.05, 2, order=1).save(tmp_path / "m.npz", {"task": "melody", "robot": "panda"})
     assert main(["melody", "--model", str(path), "--runs", "0", "--no-html", "--out", str(tmp_path)]) == 2
     assert "learned on the panda arm, not on wam" in capsys.readouterr().err
+    from hsmm_drake.cli._common import check_model_file
+
     second = Skill.fit(demos, 0.05, 2).save(tmp_path / "m2.npz", {"task": "melody"})
-    assert main(["melody", "--model", str(second), "--runs", "0", "--no-html", "--out", str(tmp_path)]) == 2
-    assert "holds a skill of order 2; the melody task runs first-order skills" in capsys.readouterr().err
+    assert check_model_file("--model", second, task="melody", n_dims=3).order == 2   # a second-order skill runs too
 
 
 def test_the_wam_at_another_mount():

@@ -40,8 +40,6 @@ class OneLineParser(argparse.ArgumentParser):
 
 # -- option checks (each raises ValueError naming the option) ---------------------------------------
 TASK_DIMS = {"s-shape": 2, "melody": 3, "railway": 3}
-ROBOT_TASKS = ("melody", "railway")
-"""The tasks on the WAM: their controller takes a velocity command, so their skills are of order 1."""
 """The dimension of each task's skill: the S-shape's LASA plane, the robot tasks' hand position."""
 
 
@@ -112,9 +110,6 @@ def check_model_file(option: str, path, task: str | None = None, n_dims: int | N
     d = skill.n_positions
     if n_dims is not None and d != n_dims:
         raise ValueError(f"{option} {path} holds a skill of dimension D = {d}; the {task} task needs D = {n_dims}")
-    if task in ROBOT_TASKS and skill.order != 1:
-        raise ValueError(f"{option} {path} holds a skill of order {skill.order}; the {task} task runs first-order "
-                         "skills (learn it with --order 1)")
     return skill
 
 

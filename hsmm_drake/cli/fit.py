@@ -44,7 +44,7 @@ def add_arguments(parser) -> None:
                         help="number of states K, or auto (where reproduction stops improving), bic or aic "
                              "(default: auto)")
     parser.add_argument("--order", type=int, choices=(1, 2), default=None,
-                        help="1: the state is the position (the robot tasks' order); 2: position and velocity, "
+                        help="1: the state is the position (the paper's experiments); 2: position and velocity, "
                              "more accurate (default: 2, or 1 with a warning where no second-order skill can be "
                              "learned)")
     parser.add_argument("--stability", choices=("auto", "certified", "via_points"), default="auto",

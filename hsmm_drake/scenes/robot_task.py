@@ -36,6 +36,7 @@ from ..progress import progress_bar
 from ..skill import Skill
 from ..systems.perturbation import PerturbationConfig
 from ..systems.teacher import TeacherPath
+from ..systems.velocity_reference import VelocityReference
 from .station import (WamScenario, add_force_sources, make_perturbation_source, make_wam_station,
                       plant_of, visualizer_of)
 from .teacher import KinestheticTeacher
@@ -299,7 +300,14 @@ def build_run(task: RobotTask, skill: Skill, weighting, perturbations: Sequence[
     station = builder.AddNamedSystem("station", make_wam_station(scenario, meshcat))
     policy = builder.AddNamedSystem("policy", skill.policy(choice.make(skill), sampled=True))
     builder.Connect(station.GetOutputPort("wam.tip_position"), policy.GetInputPort("position"))
-    builder.Connect(policy.GetOutputPort("velocity_command"), station.GetInputPort("velocity_command"))
+    if skill.order == 1:
+        builder.Connect(policy.GetOutputPort("velocity_command"), station.GetInputPort("velocity_command"))
+    else:       # the acceleration, integrated into the controller's velocity command
+        reference = builder.AddNamedSystem("velocity_reference", VelocityReference(
+            skill.n_positions, scenario.control_period))
+        builder.Connect(policy.GetOutputPort("acceleration_command"), reference.get_input_port())
+        builder.Connect(reference.get_output_port(), policy.GetInputPort("velocity"))
+        builder.Connect(reference.get_output_port(), station.GetInputPort("velocity_command"))
     add_force_sources(builder, station, [make_perturbation_source(station, scenario)])
     monitors = task.add_monitors(builder, station)
     h = scenario.control_period
