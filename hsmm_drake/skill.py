@@ -41,7 +41,7 @@ Stability formulations (``stability=``):
     follow the demonstrations: their rollouts travel less than 60 % of the demonstrated path
     (``MIN_TRAVEL_RATIO``; a closed shape, which starts at its goal, gives a certified skill that
     stays put) while the via-point systems' do. Arrival decides too (:meth:`Skill.arrival_check`:
-    GMM and HMM from the demonstrations' starts and from 8 displaced starts): certified systems
+    GMM and HMM from the demonstrations' starts, from 8 displaced starts and after a hold): certified systems
     that do not arrive give way to via-point systems that do, and via-point systems that do not
     arrive give way to certified ones that do if these are within ``auto_tolerance`` squared.
     With ``n_states="auto"``, when neither arrives, the search's other candidates within
@@ -159,7 +159,7 @@ class Skill:
             form: str = DEFAULT_HSMM_FORM, order: int | None = None, velocity_spread: float = 3.0,
             time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
-            candidates=None, omega: float | None = None, banks: str | None = None) -> "Skill":
+            candidates=None, omega: float | None = None, banks: str | tuple | None = None) -> "Skill":
         """Learn a skill from demonstrations of any lengths.
 
         Args:
