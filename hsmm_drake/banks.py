@@ -14,9 +14,12 @@ systems are fitted to those weights with the same constraints as the shared bank
 certificate, or the same via points and capture radius, and the same metric frequency). Each
 bank carries its own guarantee, proved after solving; a weighting only ever drives its own.
 
-With ``banks="auto"`` a mechanism keeps its bank only where, measured, it reproduces the
-demonstrations better than the shared one and arrives wherever the shared one does
-(:func:`choose_banks`).
+With ``banks="auto"`` a mechanism drives, of its own bank and the shared systems, the ones that
+reproduce the demonstrations best among those that arrive (:func:`choose_banks`). At the second
+order the space-driven weightings' banks are also fitted in metrics of other frequencies: the
+metric sets how stiff every system must be, and the stiffness that reproduces best differs from
+one weighting to another (on the V of tests/benchmarks/_letters.py, GMM's error was 2.7 times
+the DMP's at the shared systems' frequency and 1.5 times at a quarter of it).
 """
 
 from __future__ import annotations
@@ -33,6 +36,11 @@ BANKS = ("auto", "per_weighting", "shared")
 mechanism's own bank, or the paper's one bank for all."""
 BANK_MECHANISMS = ("time", "gmm", "hmm", "hsmm", "thsmm")
 """The weightings that get a bank of their own; any other weighting drives the shared one."""
+FREQUENCY_MECHANISMS = ("gmm", "hmm", "hsmm")
+"""With ``banks="auto"``, the mechanisms whose own systems are fitted at several metric frequencies
+(the others at the shared systems'): the space-driven ones, whose reproduction depends most on it."""
+FREQUENCY_START = 1
+"""The climb over the frequencies starts at this index and the one two above it."""
 CAPTURE_GROWTH = (2.0, 4.0)
 """A bank that does not arrive is tried with its capture radius this many times larger."""
 
@@ -48,122 +56,179 @@ def executed_weights(skill, name: str, states) -> list[np.ndarray]:
     return out
 
 
-def choose_banks(skill, fit_bank, states, demos, mode: str, *, arrival_mechanisms, min_travel: float,
-                 tolerance: float, shared_arrives=(), fit_certified=None) -> tuple[dict, dict]:
+def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float, tolerance: float,
+                 shared_arrives=(), fit_certified=None, frequencies=()) -> tuple[dict, dict]:
     """The banks of ``skill`` (a dict name -> LinearSystems) and a report per mechanism.
 
     Args:
         skill: the skill with its shared systems.
-        fit_bank: weights (list of (N_m, K)) -> LinearSystems, the shared systems' fit with other
-            weights; may raise ValueError or StableFitError (the mechanism then keeps the shared).
+        fit_bank: (weights (list of (N_m, K)), frequency or None) -> LinearSystems, the shared
+            systems' fit with other weights (and, second order, another metric frequency); may
+            raise ValueError or StableFitError (that candidate is then left out).
         states: the demonstrations' states (what the weightings observe).
         demos: the demonstrations (positions) the rollouts are compared with.
         mode: "per_weighting" keeps every bank that can be fitted, a tuple of names those of
-            these mechanisms. "auto" keeps a bank only
-            if its rollouts reproduce ``demos`` with a lower time-aligned RMSE than the shared
-            systems', travel at least ``min_travel`` of the demonstrated path (or the shared ones
-            do not either), and, for ``arrival_mechanisms``, arrive
-            (:meth:`~hsmm_drake.skill.Skill.arrival_check`) or the shared systems do not either;
-            a bank that arrives where the shared systems do not is kept within ``tolerance`` of
-            their RMSE. Systems that do not arrive are tried with a capture radius
-            :data:`CAPTURE_GROWTH` times larger (the bank, then the shared systems).
+            these mechanisms (both at the shared systems' frequency). "auto" chooses, per
+            mechanism, among the shared systems and a bank at each of ``frequencies`` (or at the
+            shared frequency when there are none) the systems whose rollouts reproduce ``demos``
+            with the lowest time-aligned RMSE among those that arrive
+            (:meth:`~hsmm_drake.skill.Skill.arrival_check`) and travel at least ``min_travel``
+            of the demonstrated path (unless the shared systems do not either). Systems that do
+            not arrive are tried with a capture radius :data:`CAPTURE_GROWTH` times larger.
         shared_arrives: the mechanisms under which the shared systems are known to arrive (their
             check is then not repeated).
-        fit_certified: weights -> certified LinearSystems, or None. "auto" only: when neither
-            the bank nor the shared systems arrive under one of ``arrival_mechanisms``, that
-            mechanism gets certified systems fitted to its weights if they arrive (every
-            weighting arrives with a certificate; the others keep theirs).
+        tolerance: certified systems reproducing more than ``tolerance`` squared times worse
+            than the best candidate are ``costly``.
+        fit_certified: weights -> certified LinearSystems, or None: fitted where nothing else
+            arrives, and kept if they arrive.
 
     Returns:
-        ``(banks, report)``; ``report[name]`` has ``kept``; the RMSEs measured (``rmse_own``,
-        ``rmse_shared``, ``rmse_certified``); ``capture_factor`` or ``shared_capture_factor``
-        when the bank or the shared systems arrived only with a wider capture radius;
-        ``certified`` when the certified fallback was kept (``costly`` when its RMSE exceeds
-        ``tolerance`` squared times the via-point systems'); ``error`` when a fit failed; and,
-        for ``arrival_mechanisms`` in "auto", ``arrives``, whether the systems the mechanism
-        drives in the end arrive, and ``arrival_checks``, the systems checked ("own",
-        "shared", "certified") and whether each arrived.
+        ``(banks, report)``; ``report[name]`` has ``kept`` (the mechanism drives systems other
+        than the shared ones); the RMSEs measured (``rmse``, the chosen systems', ``rmse_own``, the best
+        bank's, ``rmse_shared``, ``rmse_certified``); ``omega``, the metric frequency of the bank kept;
+        ``capture_factor`` or ``shared_capture_factor`` when the bank or the shared systems
+        arrived only with a wider capture radius; ``certified`` when the certified fallback was
+        kept (``costly`` when its RMSE exceeds ``tolerance`` squared times the best candidate's);
+        ``error`` when no bank could be fitted; and, in "auto", ``arrives``, whether the systems
+        the mechanism drives in the end arrive, and ``arrival_checks``, the systems checked
+        ("own", "shared", "certified") and whether each arrived.
     """
     banks, report = {}, {}
     keep_all = not isinstance(mode, str)          # a tuple of names: those keep their own, always
     for name in mode if keep_all else BANK_MECHANISMS:
         weights = executed_weights(skill, name, states)
-        try:
-            bank = fit_bank(weights)
-        except (ValueError, StableFitError) as err:
-            bank, report[name] = None, {"error": str(err)[:200]}
         if keep_all or mode == "per_weighting":
-            if bank is not None:
-                banks[name] = bank
-            report[name] = dict(report.get(name, {}), kept=bank is not None)
+            try:
+                banks[name], report[name] = fit_bank(weights, None), {"kept": True}
+            except (ValueError, StableFitError) as err:
+                report[name] = {"error": str(err)[:200], "kept": False}
             continue
-        row = report.setdefault(name, {})
-        shared = skill.reproduction_check((name,), demos=demos)
-        row["rmse_shared"] = shared["rmse"]
-        checks = {"shared": True} if name in shared_arrives else {}
-
-        def arrives(which, candidate):
-            if which not in checks:
-                trial = skill if candidate is None else dataclasses.replace(skill, banks={name: candidate})
-                checks[which] = _arrives(trial, name, demos)
-            return checks[which]
-
-        keep = False
-        if bank is not None:
-            own = dataclasses.replace(skill, banks={name: bank}).reproduction_check((name,), demos=demos)
-            row["rmse_own"] = own["rmse"]
-            follows = own["travel_ratio"] >= min_travel or shared["travel_ratio"] < min_travel
-            keep = own["rmse"] < shared["rmse"] and follows
-            if name in arrival_mechanisms and (keep or own["rmse"] <= tolerance * shared["rmse"]):
-                wider = None if arrives("own", bank) else _wider_capture(skill, name, bank, demos)
-                if wider is not None:
-                    bank, own, row["capture_factor"] = wider
-                    checks["own"], row["rmse_own"] = True, own["rmse"]
-                    keep = own["rmse"] < shared["rmse"] and follows
-                if not arrives("own", bank) and arrives("shared", None):
-                    keep = False
-                elif arrives("own", bank) and not arrives("shared", None):
-                    keep = own["rmse"] <= tolerance * shared["rmse"] and follows
-        if keep:
-            banks[name] = bank
-        if name in arrival_mechanisms:
-            arrived = arrives("own", bank) if keep else arrives("shared", None)
-            wider = None if arrived or keep else _wider_capture(skill, name, skill.systems, demos)
-            if wider is not None:              # the shared systems, handed over from farther out
-                banks[name], _, row["shared_capture_factor"] = wider
-                keep, arrived = True, True
-            if not arrived and fit_certified is not None:
-                try:
-                    certified = fit_certified(weights)
-                except (ValueError, StableFitError) as err:
-                    row["certified_error"] = str(err)[:200]
-                else:
-                    if arrives("certified", certified):
-                        trial = dataclasses.replace(skill, banks={name: certified})
-                        row["rmse_certified"] = trial.reproduction_check((name,), demos=demos)["rmse"]
-                        banks[name], keep, arrived, row["certified"] = certified, True, True, True
-                        # the certificate's price: beyond tolerance squared, another K may do better
-                        row["costly"] = row["rmse_certified"] > tolerance ** 2 * min(
-                            row.get("rmse_own", np.inf), row["rmse_shared"])
-            row["arrives"], row["arrival_checks"] = arrived, dict(checks)
-        row["kept"] = keep
+        chosen, report[name] = _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
+                                            tolerance, name in shared_arrives, fit_certified)
+        if chosen is not None:
+            banks[name] = chosen
     return banks, report
 
 
-def _wider_capture(skill, name, bank, demos):
-    """``(bank, reproduction check, factor)``: ``bank`` with its capture radius ``CAPTURE_GROWTH``
-    times larger, the first factor that arrives; None if none does. A rollout that rests just
-    outside half the capture ball, where an inner system's pull balances the last one's, is
-    handed over to the last system from farther out; the ball stays forward invariant, so the
-    guarantee is the same."""
-    if bank.capture_radius <= 0:
-        return None
-    for factor in CAPTURE_GROWTH:
-        wider = dataclasses.replace(bank, capture_radius=factor * bank.capture_radius)
-        trial = dataclasses.replace(skill, banks={name: wider})
-        if _arrives(trial, name, demos):
-            return wider, trial.reproduction_check((name,), demos=demos), factor
-    return None
+class _Candidate:
+    """Systems a mechanism could drive, with their measured reproduction and arrival."""
+
+    def __init__(self, skill, name, kind, systems, omega=None, factor=1.0):
+        self.kind, self.systems, self.omega, self.factor = kind, systems, omega, factor
+        self.trial = skill if kind == "shared" and factor == 1.0 else dataclasses.replace(skill, banks={name: systems})
+        self.name, self._arrives = name, None
+
+    def measure(self, demos):
+        check = self.trial.reproduction_check((self.name,), demos=demos)
+        self.rmse, self.travel = check["rmse"], check["travel_ratio"]
+        return self
+
+    def arrives(self, demos) -> bool:
+        if self._arrives is None:
+            self._arrives = _arrives(self.trial, self.name, demos)
+        return self._arrives
+
+    def wider(self, skill, factor, demos):
+        wide = dataclasses.replace(self.systems, capture_radius=factor * self.systems.capture_radius)
+        return _Candidate(skill, self.name, self.kind, wide, self.omega, factor).measure(demos)
+
+
+def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel, tolerance, shared_known,
+                 fit_certified):
+    """``(systems or None for the shared ones, report row)`` of "auto" for one mechanism."""
+    row, errors = {}, []
+    shared = _Candidate(skill, name, "shared", skill.systems).measure(demos)
+    if shared_known:
+        shared._arrives = True
+    row["rmse_shared"] = shared.rmse
+    candidates, fitted = [shared], {}
+    grid = tuple(frequencies) if frequencies and name in FREQUENCY_MECHANISMS else (None,)
+
+    def own_at(index):
+        if index not in fitted:
+            fitted[index] = None
+            try:
+                bank = fit_bank(weights, grid[index])
+            except (ValueError, StableFitError) as err:
+                errors.append(str(err)[:200])
+            else:
+                fitted[index] = _Candidate(skill, name, "own", bank, grid[index]).measure(demos)
+                candidates.append(fitted[index])
+        return np.inf if fitted[index] is None else fitted[index].rmse
+
+    # the RMSE is about unimodal in the log of the frequency: climb from two middle frequencies
+    current = min(FREQUENCY_START, len(grid) - 1)
+    for index in sorted({current, min(current + 2, len(grid) - 1)}):
+        own_at(index)
+    while True:
+        current = min(fitted, key=lambda i: own_at(i))
+        unseen = [i for i in (current - 1, current + 1) if 0 <= i < len(grid) and i not in fitted]
+        if not unseen or not any(own_at(i) < own_at(current) for i in unseen):
+            break
+    travel_needed = min_travel if shared.travel >= min_travel else 0.0
+    best = _first_arriving(skill, candidates, travel_needed, demos)
+    if best is None and len(fitted) < len(grid):      # none of those arrives: every frequency
+        for index in range(len(grid)):
+            own_at(index)
+        best = _first_arriving(skill, candidates, travel_needed, demos)
+    own = [c for c in candidates if c.kind == "own"]
+    if own:
+        row["rmse_own"] = min(c.rmse for c in own)
+    elif errors:
+        row["error"] = errors[0]
+    lowest = min(c.rmse for c in candidates)
+    checks = {} if shared._arrives is None else {"shared": shared._arrives}
+    if any(c._arrives is not None for c in own) or (best is not None and best.kind == "own"):
+        checks["own"] = best is not None and best.kind == "own" or any(c._arrives for c in own)
+    if fit_certified is not None and best is None:
+        try:
+            certified = _Candidate(skill, name, "certified", fit_certified(weights))
+        except (ValueError, StableFitError) as err:
+            row["certified_error"] = str(err)[:200]
+        else:
+            checks["certified"] = certified.arrives(demos)
+            if checks["certified"]:
+                best = certified.measure(demos)
+                row["rmse_certified"] = certified.rmse
+                # the certificate's price: beyond tolerance squared, another K may do better
+                row["certified"], row["costly"] = True, certified.rmse > tolerance ** 2 * lowest
+    row["arrives"], row["arrival_checks"] = best is not None, checks
+    if best is None:                               # nothing arrives: the shared systems
+        best = shared
+    if best.kind == "own":
+        row["omega"] = best.omega if best.omega is not None else _frequency(best.systems)
+        row["rmse_own"] = best.rmse
+    if best.factor != 1.0:
+        row["capture_factor" if best.kind == "own" else "shared_capture_factor"] = best.factor
+    row["kept"], row["rmse"] = best is not shared, best.rmse
+    return (None if best is shared else best.systems), row
+
+
+def _first_arriving(skill, candidates, travel_needed, demos):
+    """The candidate of lowest RMSE that travels far enough and arrives, a capture radius up to
+    :data:`CAPTURE_GROWTH` times wider allowed (its RMSE measured so); None if none does."""
+    best = None
+    for c in sorted(candidates, key=lambda c: c.rmse):
+        if best is not None and best.rmse <= c.rmse:
+            break
+        if c.travel < travel_needed:
+            continue
+        if c.arrives(demos):
+            return c
+        for factor in CAPTURE_GROWTH if c.systems.capture_radius > 0 else ():
+            wide = c.wider(skill, factor, demos)
+            if best is not None and wide.rmse >= best.rmse:
+                break
+            if wide.travel >= travel_needed and wide.arrives(demos):
+                best = wide
+                break
+    return best
+
+
+def _frequency(systems):
+    from .learning.second_order import metric_frequency
+
+    return None if systems.order != 2 else metric_frequency(systems.metric, systems.n_dims // 2)
 
 
 def _arrives(skill, name, demos) -> bool:

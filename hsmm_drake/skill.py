@@ -210,10 +210,14 @@ class Skill:
                 (:func:`hsmm_drake.learning.second_order.reference_metric`); None: the best of
                 ``OMEGA_FACTORS`` per mean duration by the constrained cost
                 (``fit_report["omega"]`` says which). The search over K fixes it at the first
-                candidate's choice.
+                candidate's choice. With "auto" banks and no ``omega`` given, the own systems of
+                the space-driven weightings are also fitted at other frequencies
+                (:data:`BANK_OMEGA_FACTORS`) and the one that reproduces best and arrives is
+                kept (``fit_report["banks"][name]["omega"]``).
             banks: "auto" (each of :data:`hsmm_drake.banks.BANK_MECHANISMS` gets linear systems
-                fitted to the weights it computes along the demonstrations, kept where they
-                reproduce better than the shared systems and arrive as well; :mod:`hsmm_drake.banks`),
+                fitted to the weights it computes along the demonstrations; it drives, of those and
+                the shared systems, the ones that reproduce best among those that arrive;
+                :mod:`hsmm_drake.banks`),
                 "per_weighting" (kept always), a tuple of mechanism names (those keep their
                 own, always) or "shared" (one set of systems for every weighting, the
                 paper's). None (the default): "auto" at the second order, "shared" at the
@@ -256,7 +260,8 @@ class Skill:
         duration = float(np.mean([len(x) for x in demos])) * dt
         eps = 0.4 / duration if eps is None else eps
         terminal = eps if terminal_rate is None else max(eps, _check_rate(terminal_rate) / duration)
-        if omega is not None:
+        fixed_omega = omega is not None
+        if fixed_omega:
             if order != 2:
                 raise ValueError("omega is the second-order metric's frequency: it needs order=2")
             omega = _check_rate(omega, "omega")
@@ -293,7 +298,7 @@ class Skill:
         report.update(eps=eps, formulation=formulation, requested=stability, attractors=attractors, n_states=n_states,
                       order=order)
 
-        def systems_of(kind, weights):
+        def systems_of(kind, weights, frequency=None):
             inner = ([None] * (n_states - 1) if attractors == "free"
                      else [e[:len(goal)] for e in segment_ends(hsmm, states)[:-1]])
             if order == 2:
@@ -303,7 +308,7 @@ class Skill:
                 systems = fit_second_order_systems(
                     states, accelerations, weights, duration=duration, eps=eps, step=dt, formulation=formulation,
                     target=goal if certified else inner + [goal], certified=certified, terminal_eps=terminal,
-                    omega=omega)
+                    omega=omega if frequency is None else frequency)
                 if not certified:
                     radius = capture * span * math.sqrt(systems.metric[0, 0])
                     systems = dataclasses.replace(systems, capture_radius=radius)
@@ -360,8 +365,9 @@ class Skill:
         if banks != "shared":
             subset = _spread_subset(demos, AUTO_DEMOS)
             skill.banks, report["banks"] = choose_banks(
-                skill, lambda h: systems_of(skill.stability, h), states, subset, banks,
-                arrival_mechanisms=BANK_MECHANISMS, min_travel=MIN_TRAVEL_RATIO, tolerance=auto_tolerance,
+                skill, lambda h, w: systems_of(skill.stability, h, w), states, subset, banks,
+                frequencies=[f / duration for f in BANK_OMEGA_FACTORS] if order == 2 and not fixed_omega else (),
+                min_travel=MIN_TRAVEL_RATIO, tolerance=auto_tolerance,
                 shared_arrives=ARRIVAL_MECHANISMS if report.get("arrives", {}).get(skill.stability) else (),
                 fit_certified=(lambda h: systems_of("certified", h))
                 if stability == "auto" and skill.stability != "certified" else None)
@@ -702,6 +708,11 @@ class Skill:
 
 
 AUTO_DEMOS = 5
+BANK_OMEGA_FACTORS = (4.0, 6.0, 9.0, 12.0, 18.0, 24.0)
+"""With ``banks="auto"`` at the second order, the metric frequencies (in 1 / mean duration) at which
+the own systems of :data:`hsmm_drake.banks.FREQUENCY_MECHANISMS` are fitted and compared by
+reproduction (a stiffer metric forces stiffer systems: on the letters of
+tests/benchmarks/_letters.py the best frequency ranged over all of them)."""
 """``stability="auto"`` compares the candidates on at most this many demonstrations (spread over them)."""
 
 

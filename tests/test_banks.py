@@ -8,12 +8,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hsmm_drake.banks import BANK_MECHANISMS, executed_weights
+from hsmm_drake.banks import BANK_MECHANISMS, FREQUENCY_MECHANISMS, executed_weights
 from hsmm_drake.io import ModelFileError, load_model, save_model
-from hsmm_drake.learning.second_order import fit_second_order_systems, state_of
+from hsmm_drake.learning.second_order import fit_second_order_systems, metric_frequency, state_of
 from hsmm_drake.learning.stable_ds import contraction_rates
 from hsmm_drake.shapes import make_shape
-from hsmm_drake.skill import Skill
+from hsmm_drake.skill import BANK_OMEGA_FACTORS, Skill
 
 
 @pytest.fixture(scope="module")
@@ -82,24 +82,77 @@ def test_every_bank_keeps_the_guarantees_of_the_shared_systems(crossing):
             assert np.linalg.norm(X[-1] - skill.goal) < 1e-3
 
 
-def test_auto_keeps_a_bank_only_where_it_reproduces_better_and_arrives():
+def test_auto_drives_the_most_accurate_systems_that_arrive():
     demos, dt = make_shape("crossing", n_demos=4, n_samples=100, dt=0.02)
     skill = Skill.fit(demos, dt, 6, stability="via_points")       # order 2: banks="auto"
     report = skill.fit_report["banks"]
     assert set(report) == set(BANK_MECHANISMS)
     assert set(skill.banks) == {name for name, row in report.items() if row["kept"]}
     assert skill.banks, "the crossing shape is where a bank of its own helps the space-driven weightings"
+    duration = np.mean([len(x) for x in demos]) * dt
     for name, row in report.items():
-        if row["kept"] and not row.get("certified"):
-            arrives = row.get("arrival_checks", {})
-            assert row["rmse_own"] < row["rmse_shared"] or (arrives["own"] and not arrives["shared"])
-            assert arrives.get("own", True) or not arrives.get("shared", True)
-        if name in ("gmm", "hmm"):
-            assert row["arrives"] == (row["arrival_checks"]["own" if row["kept"] else "shared"])
-        # the report's numbers are those of the rollouts
-        trial = dataclasses.replace(skill, banks={}) if not row["kept"] else skill
-        assert trial.reproduction_check((name,), demos=demos)["rmse"] == pytest.approx(
-            row["rmse_own" if row["kept"] else "rmse_shared"])
+        checks = row["arrival_checks"]
+        if row["arrives"] and checks.get("shared"):
+            assert row["rmse"] <= row["rmse_shared"]        # never worse than shared systems that arrive
+        if row["kept"] and "omega" in row:
+            bank = skill.banks[name]
+            assert metric_frequency(bank.metric, 2) == pytest.approx(row["omega"], rel=1e-9)
+            if name not in FREQUENCY_MECHANISMS:
+                assert row["omega"] == pytest.approx(skill.fit_report["omega"])
+            else:
+                assert any(row["omega"] == pytest.approx(f / duration) for f in BANK_OMEGA_FACTORS)
+        # the report's number is that of the rollouts of the systems driven
+        assert skill.reproduction_check((name,), demos=demos)["rmse"] == pytest.approx(row["rmse"])
+    # an own bank kept at its frequency is the shared systems' fit there, with its weights
+    name = next(n for n in FREQUENCY_MECHANISMS if report[n]["kept"] and "omega" in report[n]
+                and "capture_factor" not in report[n])
+    states = [state_of(x, dt) for x in demos]
+    expected = fit_second_order_systems(
+        states, [np.gradient(z, dt, axis=0)[:, 2:] for z in states], executed_weights(skill, name, states),
+        duration=duration, eps=0.4 / duration, step=dt, target=[None] * 5 + [skill.goal],
+        terminal_eps=3.0 / duration, omega=report[name]["omega"])
+    np.testing.assert_allclose(skill.banks[name].A, expected.A, atol=1e-9)
+
+
+def _frequency_of(skill, name):
+    return metric_frequency(skill.systems_for(name).metric, skill.n_positions)
+
+
+@pytest.mark.parametrize("arriving", ["all", "lowest only"])
+def test_the_frequency_is_climbed_to_the_best_that_arrives(monkeypatch, arriving):
+    """A reproduction error least at the fifth frequency: the climb from the second and fourth
+    (to their neighbours while one does better) fits five of the six and keeps the fifth; where only the lowest frequency arrives, every
+    frequency is fitted and the lowest kept."""
+    import hsmm_drake.skill as skill_module
+
+    demos, dt = make_shape("crossing", n_demos=4, n_samples=100, dt=0.02)
+    duration = np.mean([len(x) for x in demos]) * dt
+    grid = [f / duration for f in BANK_OMEGA_FACTORS]
+    fitted = []
+    real_fit = skill_module.fit_second_order_systems
+
+    def counting_fit(*args, **kwargs):
+        fitted.append(kwargs.get("omega"))
+        return real_fit(*args, **kwargs)
+
+    def reproduction(self, mechanisms=("gmm",), **kwargs):
+        return {"rmse": 1.0 + np.log(_frequency_of(self, mechanisms[0]) / grid[4]) ** 2, "travel_ratio": 1.0}
+
+    def arrival(self, mechanisms=("gmm", "hmm"), **kwargs):
+        ok = arriving == "all" or _frequency_of(self, mechanisms[0]) == pytest.approx(grid[0])
+        return {"arrived": 1 if ok else 0, "of": 1, "worst": 0.0 if ok else 0.5}
+
+    monkeypatch.setattr(skill_module, "fit_second_order_systems", counting_fit)
+    monkeypatch.setattr(Skill, "reproduction_check", reproduction)
+    monkeypatch.setattr(Skill, "arrival_check", arrival)
+    skill = Skill.fit(demos, dt, 6, stability="via_points")
+    for name in FREQUENCY_MECHANISMS:
+        row = skill.fit_report["banks"][name]
+        assert row["kept"] and row["omega"] == pytest.approx(grid[4 if arriving == "all" else 0])
+    tried = [w for w in fitted if w is not None and any(w == pytest.approx(g) for g in grid)]
+    per_mechanism = 5 if arriving == "all" else 6
+    # (and time and tHSMM, once each at the shared systems' frequency, which is on the grid)
+    assert len(tried) == per_mechanism * len(FREQUENCY_MECHANISMS) + 2
 
 
 def test_banks_option_is_validated_and_first_order_shares_by_default():

@@ -298,3 +298,32 @@ def test_certified_skills_arrive_after_a_hold_too():
     for m in ("time", "thsmm"):
         X, _ = skill.rollout(m, None, 3 * T, hold=[(T // 3, 2 * T // 3)])
         assert np.linalg.norm(X[-1] - skill.goal) <= 0.01 * span(demos), m
+
+
+def test_the_frequency_is_chosen_by_the_residual_in_physical_units():
+    """The constrained fit at each candidate frequency is solved in that frequency's dimensionless
+    units; the choice compares their blended residuals of the accelerations in physical units
+    (compared in the dimensionless ones, the stiffest metric always won)."""
+    from hsmm_drake.learning.second_order import OMEGA_FACTORS, fit_second_order_systems, state_of
+
+    demos, dt = make_shape("hook", n_demos=3, n_samples=80, dt=0.025)
+    states = [state_of(x, dt) for x in demos]
+    accelerations = [np.gradient(z, dt, axis=0)[:, 2:] for z in states]
+    rng = np.random.default_rng(3)
+    weights = [rng.dirichlet(np.ones(4), size=len(z)) for z in states]
+    duration = 79 * dt
+    options = dict(duration=duration, eps=0.4 / duration, step=dt, target=[None] * 3 + [demos[0][-1]])
+
+    def residual(systems):
+        total = 0.0
+        for z, a, h in zip(states, accelerations, weights):
+            f = np.einsum("nk,kij,nj->ni", h, systems.A, z) + h @ systems.b
+            total += np.sum((f[:, 2:] - a) ** 2)
+        return total
+
+    each = {f: residual(fit_second_order_systems(states, accelerations, weights, omega=f / duration, **options))
+            for f in OMEGA_FACTORS}
+    chosen = fit_second_order_systems(states, accelerations, weights, **options)
+    best = min(each, key=each.get)
+    assert metric_frequency(chosen.metric, 2) == pytest.approx(best / duration)
+    assert residual(chosen) == pytest.approx(each[best], rel=1e-6)

@@ -194,7 +194,9 @@ def _fit_at(Z, Y, H, D, targets, omega, eps, step, formulation, solver, terminal
     F0, c0 = _unscale(z0, data, D, mu, scale, tau)
     F, c = _verify(F, c, P, eps, step, name, result, targets, D)
     Q, lin, k = _quadratic_cost(data, formulation)
-    cost = float(0.5 * sol @ Q @ sol + lin @ sol + k)
+    # the cost is in the dimensionless accelerations y = a tau^2 / scale; in physical units it is
+    # comparable between frequencies
+    cost = float(0.5 * sol @ Q @ sol + lin @ sol + k) * (scale * omega * omega) ** 2
     return F, c, cost, P, F0, c0
 
 
@@ -209,20 +211,26 @@ def _program(data: _Data, D: int, eps: float, step: float | None, formulation: s
     prog = MathematicalProgram()
     z = prog.NewContinuousVariables(D * C, "z")
     Zv = z.reshape(D, C)
-    top = np.hstack([np.zeros((D, D)), np.eye(D)])
+    top = np.zeros((2 * D, 2 * D))
+    top[:D, D:] = np.eye(D)
+    # F = top + sum_rc A[r, c] E_rc, E_rc the unit matrix at (D + r, c): each LMI is affine in the
+    # entries of A, given by its constant and one coefficient matrix per entry
+    units = [np.outer(np.eye(2 * D)[D + r], np.eye(2 * D)[c]) for r in range(D) for c in range(2 * D)]
+    contraction = [-(E.T @ P + P @ E) for E in units]
+    zero = np.zeros_like(P)
+    stepped = [] if step is None else [np.block([[zero, (step * P @ E).T], [step * P @ E, zero]]) for E in units]
     K = len(data.targets)
     for i in range(K):
         o = data.offset[i]
         rate = terminal_eps if i == K - 1 else eps
         if step is not None and step * rate >= 1:
             rate = eps
-        F = np.vstack([top.astype(object), Zv[:, o:o + 2 * D]])
-        with np.errstate(invalid="ignore"):
-            prog.AddLinearMatrixInequalityConstraint(-(F.T @ P + P @ F) - 2.0 * rate * P)
-            if step is not None:
-                rho = 1.0 - step * rate
-                PM = P @ (np.eye(2 * D) + step * F)
-                prog.AddLinearMatrixInequalityConstraint(np.block([[rho * P, PM.T], [PM, rho * P]]))
+        entries = Zv[:, o:o + 2 * D].reshape(-1)
+        prog.AddLinearMatrixInequalityConstraint([-(top.T @ P + P @ top) - 2.0 * rate * P] + contraction, entries)
+        if step is not None:
+            rho = 1.0 - step * rate
+            PM = P @ (np.eye(2 * D) + step * top)
+            prog.AddLinearMatrixInequalityConstraint([np.block([[rho * P, PM.T], [PM, rho * P]])] + stepped, entries)
     Q, c, k = _quadratic_cost(data, formulation)
     prog.AddQuadraticCost(Q, c, k, z, is_convex=True)
     return prog, z
