@@ -156,15 +156,8 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
                 candidates.append(fitted[index])
         return np.inf if fitted[index] is None else fitted[index].rmse
 
-    # the RMSE is about unimodal in the log of the frequency: climb from two middle frequencies
-    current = min(FREQUENCY_START, len(grid) - 1)
-    for index in sorted({current, min(current + 2, len(grid) - 1)}):
-        own_at(index)
-    while True:
-        current = min(fitted, key=lambda i: own_at(i))
-        unseen = [i for i in (current - 1, current + 1) if 0 <= i < len(grid) and i not in fitted]
-        if not unseen or not any(own_at(i) < own_at(current) for i in unseen):
-            break
+    # the RMSE is about unimodal in the log of the frequency
+    bracket_minimum(own_at, len(grid), FREQUENCY_START)
     travel_needed = min_travel if shared.travel >= min_travel else 0.0
     best = _first_arriving(skill, candidates, travel_needed, demos)
     if best is None and len(fitted) < len(grid):      # none of those arrives: every frequency
@@ -202,6 +195,32 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
         row["capture_factor" if best.kind == "own" else "shared_capture_factor"] = best.factor
     row["kept"], row["rmse"] = best is not shared, best.rmse
     return (None if best is shared else best.systems), row
+
+
+def bracket_minimum(value, n: int, start: int = 1) -> int:
+    """The index of the least of ``value(0) .. value(n - 1)`` for a unimodal sequence, calling
+    ``value`` on few indices: from ``start`` and ``start + 2``, the bracket round the best so far
+    (between its nearest evaluated neighbours) is narrowed until every index in it is evaluated.
+    ``value`` may cache; each index is asked for at most once by this search."""
+    seen = {}
+
+    def at(i):
+        if i not in seen:
+            seen[i] = value(i)
+        return seen[i]
+
+    first = min(max(start, 0), n - 1)
+    for index in sorted({first, min(first + 2, n - 1)}):
+        at(index)
+    while True:
+        best = min(seen, key=lambda i: (seen[i], i))
+        left = max([i for i in seen if i < best], default=-1)
+        right = min([i for i in seen if i > best], default=n)
+        inside = [i for i in range(left + 1, right) if i not in seen]
+        if not inside:
+            return best
+        wider_side = 1 if right - best > best - left else -1
+        at(min(inside, key=lambda i: (abs(i - best), -wider_side * i)))
 
 
 def _first_arriving(skill, candidates, travel_needed, demos):

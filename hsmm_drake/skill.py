@@ -210,7 +210,7 @@ class Skill:
                 (:func:`hsmm_drake.learning.second_order.reference_metric`); None: the best of
                 ``OMEGA_FACTORS`` per mean duration by the constrained cost
                 (``fit_report["omega"]`` says which). The search over K fixes it at the first
-                candidate's choice. With "auto" banks and no ``omega`` given, the own systems of
+                candidate's choice, and the skill keeps it. With "auto" banks and no ``omega`` given, the own systems of
                 the space-driven weightings are also fitted at other frequencies
                 (:data:`BANK_OMEGA_FACTORS`) and the one that reproduces best and arrives is
                 kept (``fit_report["banks"][name]["omega"]``).
@@ -273,10 +273,11 @@ class Skill:
         states = demos if order == 1 else [state_of(x, dt) for x in demos]
         if isinstance(n_states, str):
             if n_states == "auto":
-                n_states, table, warm = _states_by_reproduction(
+                n_states, table, warm, searched_omega = _states_by_reproduction(
                     cls, demos, dt, AUTO_STATES if candidates is None else candidates, fit_options,
                     with_banks=banks != "shared")
                 report["n_states_table"] = table
+                omega = searched_omega if omega is None else omega    # the search's metric, not chosen again
             elif n_states in CRITERIA:
                 n_states, table = select_n_states(states, range(2, 13) if candidates is None else candidates,
                                                   criterion=n_states, **(hsmm_options or {}))
@@ -537,8 +538,8 @@ class Skill:
         otherwise along the axes, both ways, then the diagonals) and, with ``hold``, from the
         default start held still over the middle third of the movement's length (steps T // 3
         to 2 T // 3), each for ``horizon`` times the movement's length; a rollout arrives when it
-        ends within ``tolerance`` of the span (the diagonal of the demonstrations' bounding box)
-        from the goal. A rollout without a hold stops early once it is inside half the capture
+        ends within ``tolerance`` of the span (the diagonal of the bounding box of the skill's
+        demonstrations, all of them even when ``demos`` is a few) from the goal. A rollout without a hold stops early once it is inside half the capture
         ball and close enough in the systems' metric that it cannot leave the tolerance again.
         Returns ``arrived`` and ``of`` (counts) and ``worst``, the
         largest distance over the span where a rollout stopped. Stops at the first rollout that
@@ -548,7 +549,9 @@ class Skill:
             raise ValueError("the skill keeps no demonstrations (it was loaded from a file)")
         if self.goal is None:
             raise ValueError("these systems have no goal (the last system is free): nothing to arrive at")
-        span = float(np.linalg.norm(np.ptp(np.vstack(demos), axis=0)))
+        # the span, and so the displaced starts and the tolerance, of every demonstration the
+        # skill keeps, whichever of them are rolled out from their starts
+        span = float(np.linalg.norm(np.ptp(np.vstack(self.demos or demos), axis=0)))
         starts = [d[0] for d in demos] + [self.start + 0.25 * span * u
                                           for u in _spread_directions(self.n_positions, displaced)]
         steps = max(2, int(round(horizon * self.n_steps)))
@@ -743,8 +746,9 @@ tests/benchmarks/bench_lasa.py, stopping at the first such candidate cost GMM 0.
 against the best K of each shape; waiting for a second one, 0.01x)."""
 
 
-def _states_by_reproduction(cls, demos, dt, candidates, options, with_banks: bool = False) -> tuple[int, list]:
-    """The number of states after which reproducing the demonstrations stops improving.
+def _states_by_reproduction(cls, demos, dt, candidates, options, with_banks: bool = False) -> tuple:
+    """The number of states after which reproducing the demonstrations stops improving:
+    ``(K, table, the HSMM of K, the metric frequency the candidates shared or None)``.
 
     Candidates are tried in increasing order, each a skill with via-point systems learned from
     every demonstration (EM to ten times the final tolerance: the search only ranks) and scored
@@ -799,7 +803,7 @@ def _states_by_reproduction(cls, demos, dt, candidates, options, with_banks: boo
             break
     if best is None:
         raise ValueError(f"no candidate number of states could be learned: {table}")
-    return best[0], table, best[2]
+    return best[0], table, best[2], options.get("omega")
 
 
 SEARCH_BANKS = ("gmm", "hmm", "hsmm")

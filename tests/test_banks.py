@@ -7,6 +7,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hsmm_drake.banks import BANK_MECHANISMS, FREQUENCY_MECHANISMS, executed_weights
 from hsmm_drake.io import ModelFileError, load_model, save_model
@@ -120,8 +122,8 @@ def _frequency_of(skill, name):
 
 @pytest.mark.parametrize("arriving", ["all", "lowest only"])
 def test_the_frequency_is_climbed_to_the_best_that_arrives(monkeypatch, arriving):
-    """A reproduction error least at the fifth frequency: the climb from the second and fourth
-    (to their neighbours while one does better) fits five of the six and keeps the fifth; where only the lowest frequency arrives, every
+    """A reproduction error least at the fifth frequency: the search from the second and fourth
+    (narrowing the bracket round the best) fits four of the six and keeps the fifth; where only the lowest frequency arrives, every
     frequency is fitted and the lowest kept."""
     import hsmm_drake.skill as skill_module
 
@@ -150,7 +152,7 @@ def test_the_frequency_is_climbed_to_the_best_that_arrives(monkeypatch, arriving
         row = skill.fit_report["banks"][name]
         assert row["kept"] and row["omega"] == pytest.approx(grid[4 if arriving == "all" else 0])
     tried = [w for w in fitted if w is not None and any(w == pytest.approx(g) for g in grid)]
-    per_mechanism = 5 if arriving == "all" else 6
+    per_mechanism = 4 if arriving == "all" else 6
     # (and time and tHSMM, once each at the shared systems' frequency, which is on the grid)
     assert len(tried) == per_mechanism * len(FREQUENCY_MECHANISMS) + 2
 
@@ -311,3 +313,21 @@ def test_a_costly_certificate_sends_the_search_to_another_number_of_states(monke
     skill = Skill.fit(demos, dt, "auto", candidates=(4, 5, 6), order=2)
     assert skill.n_states == 4 and skill.banks["hmm"].certified
     assert skill.fit_report["costly_certified"] == ["hmm"]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 9), st.data())
+def test_the_bracket_search_finds_the_least_of_any_unimodal_sequence(n, data):
+    from hsmm_drake.banks import bracket_minimum
+
+    low = data.draw(st.integers(0, n - 1))
+    steps = data.draw(st.lists(st.floats(0.01, 10.0), min_size=n, max_size=n))
+    values = [float(sum(steps[min(i, low) + 1:max(i, low) + 1])) for i in range(n)]   # down to low, then up
+    asked = []
+
+    def value(i):
+        asked.append(i)
+        return values[i]
+
+    assert bracket_minimum(value, n) == low
+    assert len(asked) == len(set(asked)) and len(asked) <= n
