@@ -171,8 +171,9 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
         row["error"] = errors[0]
     lowest = min(c.rmse for c in candidates)
     checks = {} if shared._arrives is None else {"shared": shared._arrives}
-    if any(c._arrives is not None for c in own) or (best is not None and best.kind == "own"):
-        checks["own"] = best is not None and best.kind == "own" or any(c._arrives for c in own)
+    own_chosen = best is not None and best.kind == "own"       # (perhaps with a wider capture)
+    if own_chosen or any(c._arrives is not None for c in own):
+        checks["own"] = own_chosen or any(c._arrives for c in own)
     if fit_certified is not None and best is None:
         try:
             certified = _Candidate(skill, name, "certified", fit_certified(weights))
@@ -189,7 +190,9 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
     if best is None:                               # nothing arrives: the shared systems
         best = shared
     if best.kind == "own":
-        row["omega"] = best.omega if best.omega is not None else _frequency(best.systems)
+        omega = best.omega if best.omega is not None else _frequency(best.systems)
+        if omega is not None:                      # second order only
+            row["omega"] = omega
         row["rmse_own"] = best.rmse
     if best.factor != 1.0:
         row["capture_factor" if best.kind == "own" else "shared_capture_factor"] = best.factor

@@ -165,6 +165,8 @@ def test_banks_option_is_validated_and_first_order_shares_by_default():
     assert Skill.fit(demos, dt, 4, order=2, banks="shared").banks == {}
     first = Skill.fit(demos, dt, 4, order=1, banks="per_weighting")
     assert set(first.banks) == set(BANK_MECHANISMS) and first.banks["gmm"].order == 1
+    first = Skill.fit(demos, dt, 4, order=1, banks="auto")       # one metric, no frequency to choose
+    assert not any("omega" in row for row in first.fit_report["banks"].values())
 
 
 def test_moving_the_goal_moves_every_bank_and_the_moved_skill_saves(crossing, tmp_path):

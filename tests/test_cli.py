@@ -2,6 +2,7 @@
 the weighting choice and the demonstration loader it rests on."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -9,6 +10,7 @@ import pytest
 from hsmm_drake.cli import commands, main
 from hsmm_drake.data import load_demonstrations
 from hsmm_drake.mechanism import WeightingChoice
+from hsmm_drake.skill import Skill
 
 
 def test_subcommands_are_found_and_documented(capsys):
@@ -86,7 +88,13 @@ def test_fit_then_reproduce_writes_a_model_a_figure_metrics_and_html(tmp_path, c
     model = tmp_path / "skill.npz"
     files = [str(tmp_path / f"demo{i}.csv") for i in range(3)]
     assert main(["fit", *files, "--dt", "0.01", "--states", "3", "-o", str(model)]) == 0
-    assert model.is_file() and "model:" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert model.is_file() and "model:" in text
+    banks = Skill.load(model).banks
+    line = next((row for row in text.splitlines() if "own systems for:" in row), "")
+    for name in banks:                     # each weighting's own systems, with their metric's frequency
+        assert re.search(rf"\b{name}\b( \((certified|the shared ones|metric [0-9.]+/s)|,|$)", line), line
+    assert bool(banks) == bool(line)
     out = tmp_path / "repro"
     assert main(["reproduce", str(model), "-w", "thsmm", "--w1", "1", "--w2", "0", "--hold", "40", "70",
                  "--out", str(out)]) == 0

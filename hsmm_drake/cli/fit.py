@@ -101,11 +101,27 @@ def run(args) -> int:
     if errors:
         say("  training RMSE: " + ", ".join(f"{k} {v:.4g}" for k, v in errors.items()))
     if skill.banks:
-        say("  own systems for: " + ", ".join(sorted(skill.banks)))
+        rows = report.get("banks", {})
+        say("  own systems for: " + ", ".join(_bank_text(name, rows.get(name, {})) for name in sorted(skill.banks)))
     say(f"  durations (steps): " + ", ".join(f"{d:.1f}" for d in skill.hsmm.duration_means_))
     path = skill.save(args.output, {"source": [str(f) for f in args.files]})
     say(f"model: {path}")
     return 0
+
+
+def _bank_text(name: str, row: dict) -> str:
+    """``gmm (metric 4.5/s, capture x2)``: what "auto" chose for one weighting's systems."""
+    details = []
+    if row.get("certified"):
+        details.append("certified")
+    elif "shared_capture_factor" in row:
+        details.append("the shared ones")
+    if "omega" in row:
+        details.append(f"metric {row['omega']:.3g}/s")
+    factor = row.get("capture_factor", row.get("shared_capture_factor"))
+    if factor:
+        details.append(f"capture x{factor:g}")
+    return name + (f" ({', '.join(details)})" if details else "")
 
 
 COMMAND = Command("fit", "learn a skill from demonstration files (.npy/.npz/.csv) into a model file",
