@@ -210,10 +210,10 @@ class Skill:
                 (:func:`hsmm_drake.learning.second_order.reference_metric`); None: the best of
                 ``OMEGA_FACTORS`` per mean duration by the constrained cost
                 (``fit_report["omega"]`` says which). The search over K fixes it at the first
-                candidate's choice, and the skill keeps it. With "auto" banks and no ``omega`` given, the own systems of
-                the space-driven weightings are also fitted at other frequencies
-                (:data:`BANK_OMEGA_FACTORS`) and the one that reproduces best and arrives is
-                kept (``fit_report["banks"][name]["omega"]``).
+                candidate's choice, and the skill keeps it. With "auto" banks and no ``omega``
+                given, the own systems of the space-driven weightings are also fitted at other
+                frequencies (:data:`BANK_OMEGA_FACTORS`) and the one that reproduces best and
+                arrives is kept (``fit_report["banks"][name]["omega"]``).
             banks: "auto" (each of :data:`hsmm_drake.banks.BANK_MECHANISMS` gets linear systems
                 fitted to the weights it computes along the demonstrations; it drives, of those and
                 the shared systems, the ones that reproduce best among those that arrive;
@@ -306,10 +306,17 @@ class Skill:
                 D = len(goal)
                 accelerations = [v[:, D:] for v in velocities]
                 certified = kind == "certified"
-                systems = fit_second_order_systems(
-                    states, accelerations, weights, duration=duration, eps=eps, step=dt, formulation=formulation,
-                    target=goal if certified else inner + [goal], certified=certified, terminal_eps=terminal,
-                    omega=omega if frequency is None else frequency)
+                options = dict(duration=duration, eps=eps, step=dt, formulation=formulation,
+                               target=goal if certified else inner + [goal], certified=certified,
+                               terminal_eps=terminal)
+                try:
+                    systems = fit_second_order_systems(states, accelerations, weights,
+                                                       omega=omega if frequency is None else frequency, **options)
+                except StableFitError:
+                    if frequency is not None or fixed_omega or omega is None:
+                        raise
+                    # the search's frequency fails for this formulation: the best of the candidates
+                    systems = fit_second_order_systems(states, accelerations, weights, omega=None, **options)
                 if not certified:
                     radius = capture * span * math.sqrt(systems.metric[0, 0])
                     systems = dataclasses.replace(systems, capture_radius=radius)
@@ -539,8 +546,9 @@ class Skill:
         default start held still over the middle third of the movement's length (steps T // 3
         to 2 T // 3), each for ``horizon`` times the movement's length; a rollout arrives when it
         ends within ``tolerance`` of the span (the diagonal of the bounding box of the skill's
-        demonstrations, all of them even when ``demos`` is a few) from the goal. A rollout without a hold stops early once it is inside half the capture
-        ball and close enough in the systems' metric that it cannot leave the tolerance again.
+        demonstrations, all of them even when ``demos`` is a few) from the goal. A rollout
+        without a hold stops early once it is inside half the capture ball and close enough in
+        the systems' metric that it cannot leave the tolerance again.
         Returns ``arrived`` and ``of`` (counts) and ``worst``, the
         largest distance over the span where a rollout stopped. Stops at the first rollout that
         does not arrive (``arrived`` is then a lower bound)."""
@@ -711,12 +719,12 @@ class Skill:
 
 
 AUTO_DEMOS = 5
+"""``stability="auto"`` compares the candidates on at most this many demonstrations (spread over them)."""
 BANK_OMEGA_FACTORS = (4.0, 6.0, 9.0, 12.0, 18.0, 24.0)
 """With ``banks="auto"`` at the second order, the metric frequencies (in 1 / mean duration) at which
 the own systems of :data:`hsmm_drake.banks.FREQUENCY_MECHANISMS` are fitted and compared by
 reproduction (a stiffer metric forces stiffer systems: on the letters of
 tests/benchmarks/_letters.py the best frequency ranged over all of them)."""
-"""``stability="auto"`` compares the candidates on at most this many demonstrations (spread over them)."""
 
 
 def _spread_directions(D: int, n: int) -> np.ndarray:

@@ -123,8 +123,8 @@ def _frequency_of(skill, name):
 @pytest.mark.parametrize("arriving", ["all", "lowest only"])
 def test_the_frequency_is_climbed_to_the_best_that_arrives(monkeypatch, arriving):
     """A reproduction error least at the fifth frequency: the search from the second and fourth
-    (narrowing the bracket round the best) fits four of the six and keeps the fifth; where only the lowest frequency arrives, every
-    frequency is fitted and the lowest kept."""
+    (narrowing the bracket round the best) fits four of the six and keeps the fifth; where only
+    the lowest frequency arrives, every frequency is fitted and the lowest kept."""
     import hsmm_drake.skill as skill_module
 
     demos, dt = make_shape("crossing", n_demos=4, n_samples=100, dt=0.02)

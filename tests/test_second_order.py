@@ -327,3 +327,28 @@ def test_the_frequency_is_chosen_by_the_residual_in_physical_units():
     best = min(each, key=each.get)
     assert metric_frequency(chosen.metric, 2) == pytest.approx(best / duration)
     assert residual(chosen) == pytest.approx(each[best], rel=1e-6)
+
+
+def test_a_formulation_that_fails_at_the_searched_frequency_is_fitted_at_the_best_other(monkeypatch):
+    """The final fit keeps the search's metric frequency; where one formulation cannot be solved
+    there (on LASA's BendedLine, Clarabel's NumericalError for the certified systems), it is fitted
+    at the best of the candidates instead of the whole skill falling back to the first order."""
+    import hsmm_drake.skill as skill_module
+    from hsmm_drake.learning.stable_ds import StableFitError
+
+    real = skill_module.fit_second_order_systems
+    calls = []
+
+    def fails_certified_at_a_fixed_frequency(*args, certified=False, omega=None, **kwargs):
+        calls.append((certified, omega))
+        if certified and omega is not None:
+            raise StableFitError("second-order fit with Clarabel failed: NumericalError (simulated)")
+        return real(*args, certified=certified, omega=omega, **kwargs)
+
+    monkeypatch.setattr(skill_module, "fit_second_order_systems", fails_certified_at_a_fixed_frequency)
+    demos, dt = make_shape("hook", n_demos=3, n_samples=60, dt=0.03)
+    skill = Skill.fit(demos, dt, "auto", candidates=(3, 4), order=2, banks="shared")
+    assert skill.order == 2 and "order_fallback" not in skill.fit_report
+    assert (True, None) in calls and any(c and w is not None for c, w in calls)
+    with pytest.raises(StableFitError):                    # an omega the user fixed is not overridden
+        Skill.fit(demos, dt, 3, order=2, omega=6.0 / (59 * dt), stability="certified", banks="shared")
