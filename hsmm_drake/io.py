@@ -431,8 +431,7 @@ def _load_banks(entries, means, systems) -> dict[str, LinearSystems]:
             for key, arr in arrays.items():
                 if not np.all(np.isfinite(arr)):
                     raise _Invalid(f"{key} contains NaN or inf")
-                if key in _SYSTEM_ARRAYS + ("systems_goal",) and arr.size and np.abs(arr).max() > _MAX_ABS:
-                    raise _Invalid(f"{key} has entries beyond +-{_MAX_ABS:g}")
+            _check_magnitudes(arrays, _SYSTEM_ARRAYS + ("systems_goal",))
             bank = _load_systems(sub, arrays)
             if bank.order != systems.order:
                 raise _Invalid(f"order {bank.order} differs from the shared systems' {systems.order}")
@@ -453,9 +452,7 @@ def _check_ranges(arrays, dmax: int) -> None:
                        f"({_MAX_STATES}, {_MAX_DIMS})")
     if not 1 <= dmax <= _MAX_DMAX or k * dmax > _MAX_FILTER:
         raise _Invalid(f"dmax must be an integer >= 1 and <= {_MAX_DMAX} with K * dmax <= {_MAX_FILTER}, got {dmax}")
-    for name in ("means", "systems_A", "systems_b", "systems_A_init", "systems_b_init", "systems_goal"):
-        if name in arrays and arrays[name].size and np.abs(arrays[name]).max() > _MAX_ABS:
-            raise _Invalid(f"{name} has entries beyond +-{_MAX_ABS:g} (max |value| {np.abs(arrays[name]).max():.3g})")
+    _check_magnitudes(arrays, ("means",) + _SYSTEM_ARRAYS + ("systems_goal",))
     means, variances = arrays["duration_means"], arrays["duration_vars"]
     if means.size and not (means.min() >= 0 and means.max() <= _DURATION_MEAN_MAX):
         raise _Invalid(f"duration_means must lie in [0, {_DURATION_MEAN_MAX:g}] steps, got {means.tolist()}")
@@ -467,6 +464,13 @@ def _check_ranges(arrays, dmax: int) -> None:
         scale = np.abs(covars).max()
         if not 1e-200 < scale < 1e200:
             raise _Invalid(f"covars have a magnitude of {scale:.3g}, out of [1e-200, 1e200]")
+
+
+def _check_magnitudes(arrays, names) -> None:
+    """Entries of the arrays ``names`` (those present) within +-_MAX_ABS."""
+    for name in names:
+        if name in arrays and arrays[name].size and np.abs(arrays[name]).max() > _MAX_ABS:
+            raise _Invalid(f"{name} has entries beyond +-{_MAX_ABS:g} (max |value| {np.abs(arrays[name]).max():.3g})")
 
 
 def _check_header(entries) -> None:

@@ -41,9 +41,10 @@ Stability formulations (``stability=``):
     follow the demonstrations: their rollouts travel less than 60 % of the demonstrated path
     (``MIN_TRAVEL_RATIO``; a closed shape, which starts at its goal, gives a certified skill that
     stays put) while the via-point systems' do. Arrival decides too (:meth:`Skill.arrival_check`:
-    GMM and HMM from the demonstrations' starts, from 8 displaced starts and after a hold): certified systems
-    that do not arrive give way to via-point systems that do, and via-point systems that do not
-    arrive give way to certified ones that do if these are within ``auto_tolerance`` squared.
+    GMM and HMM from the demonstrations' starts, from 8 displaced starts and after a hold):
+    certified systems that do not arrive give way to via-point systems that do, and via-point
+    systems that do not arrive give way to certified ones that do if these are within
+    ``auto_tolerance`` squared.
     With ``n_states="auto"``, when neither arrives, the search's other candidates within
     ``auto_tolerance`` of its best score are tried, best first, and the first that arrives is kept.
     Measured on the 30 LASA shapes (tests/benchmarks/bench_lasa.py), this keeps the certificate
@@ -548,9 +549,8 @@ class Skill:
         ends within ``tolerance`` of the span (the diagonal of the bounding box of the skill's
         demonstrations, all of them even when ``demos`` is a few) from the goal. A rollout
         without a hold stops early once it is inside half the capture ball and close enough in
-        the systems' metric that it cannot leave the tolerance again.
-        Returns ``arrived`` and ``of`` (counts) and ``worst``, the
-        largest distance over the span where a rollout stopped. Stops at the first rollout that
+        the systems' metric that it cannot leave the tolerance again. Returns ``arrived`` and
+        ``of`` (counts) and ``worst``, the largest distance over the span where a rollout stopped. Stops at the first rollout that
         does not arrive (``arrived`` is then a lower bound)."""
         demos = self.demos if demos is None else demos
         if not demos:
@@ -592,8 +592,8 @@ class Skill:
 
         With x0 the default start, S = sigma R is the rotation and uniform scaling that maps
         ``old goal - x0`` to ``goal - x0`` (a translation when the old goal is the start). Every
-        part moves with it (every bank of :attr:`banks` as the shared systems): Gaussians (``x0 + S (mu - x0)``, ``S Sigma S^T``) and systems
-        (``A_i <- R A_i R^T``, the field ``S f(S^-1 (x - x0) + x0)``); the certificate's metric
+        part moves with it (every bank of :attr:`banks` as the shared systems): Gaussians
+        (``x0 + S (mu - x0)``, ``S Sigma S^T``) and systems (``A_i <- R A_i R^T``, the field ``S f(S^-1 (x - x0) + x0)``); the certificate's metric
         becomes ``R P R^T`` and the capture radius scales by sigma. A reproduction of the moved
         skill is the image of a reproduction of this one, for every weighting (GMM weights at
         S-images are the same, the common det S cancels in the normalisation), so every
