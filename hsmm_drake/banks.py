@@ -19,7 +19,11 @@ reproduce the demonstrations best among those that arrive (:func:`choose_banks`)
 order the space-driven weightings' banks are also fitted in metrics of other frequencies: the
 metric sets how stiff every system must be, and the stiffness that reproduces best differs from
 one weighting to another (on the V of tests/benchmarks/_letters.py, GMM's error was 2.7 times
-the DMP's at the shared systems' frequency and 1.5 times at a quarter of it).
+the DMP's at the shared systems' frequency and 1.5 times at a quarter of it). Where none
+arrives because inner systems trap the point (each comes to rest inside its own state's region,
+where a point slowed by a hold settles), those systems are pinned to the rest point of the
+system that follows and refitted before certified systems are tried (on the H, GMM's error went
+from 8.2 times the DMP's, certified, to 3.7 times, pinned).
 """
 
 from __future__ import annotations
@@ -43,6 +47,11 @@ FREQUENCY_START = 1
 """The climb over the frequencies starts at this index and the one two above it."""
 CAPTURE_GROWTH = (2.0, 4.0)
 """A bank that does not arrive is tried with its capture radius this many times larger."""
+PIN_CANDIDATES = 2
+"""Where no bank arrives, the banks of this many frequencies (lowest RMSE first) are refitted with
+their trapping systems pinned (:func:`trapping_systems`) before certified systems are fitted."""
+PIN_ROUNDS = 2
+"""Rounds of pinning per bank: a refit can move other rest points into their own states."""
 
 
 def executed_weights(skill, name: str, states) -> list[np.ndarray]:
@@ -62,9 +71,10 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
 
     Args:
         skill: the skill with its shared systems.
-        fit_bank: (weights (list of (N_m, K)), frequency or None) -> LinearSystems, the shared
-            systems' fit with other weights (and, second order, another metric frequency); may
-            raise ValueError or StableFitError (that candidate is then left out).
+        fit_bank: (weights (list of (N_m, K)), frequency or None, pins=None) -> LinearSystems,
+            the shared systems' fit with other weights (and, second order, another metric
+            frequency; ``pins``, a dict state -> (D,) rest point for inner systems); may raise
+            ValueError or StableFitError (that candidate is then left out).
         states: the demonstrations' states (what the weightings observe).
         demos: the demonstrations (positions) the rollouts are compared with.
         mode: "per_weighting" keeps every bank that can be fitted, a tuple of names those of
@@ -87,8 +97,10 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
         than the shared ones); the RMSEs measured (``rmse``, the chosen systems', ``rmse_own``, the best
         bank's, ``rmse_shared``, ``rmse_certified``); ``omega``, the metric frequency of the bank kept;
         ``capture_factor`` or ``shared_capture_factor`` when the bank or the shared systems
-        arrived only with a wider capture radius; ``certified`` when the certified fallback was
-        kept (``costly`` when its RMSE exceeds ``tolerance`` squared times the best candidate's);
+        arrived only with a wider capture radius; ``pinned``, the inner systems pinned out of
+        their traps when no other bank arrived; ``certified`` when the certified fallback was
+        kept (``costly`` when the pinned or certified systems' RMSE exceeds ``tolerance``
+        squared times the best candidate's);
         ``error`` when no bank could be fitted; and, in "auto", ``arrives``, whether the systems
         the mechanism drives in the end arrive, and ``arrival_checks``, the systems checked
         ("own", "shared", "certified") and whether each arrived.
@@ -113,8 +125,9 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
 class _Candidate:
     """Systems a mechanism could drive, with their measured reproduction and arrival."""
 
-    def __init__(self, skill, name, kind, systems, omega=None, factor=1.0):
+    def __init__(self, skill, name, kind, systems, omega=None, factor=1.0, pins=None):
         self.kind, self.systems, self.omega, self.factor = kind, systems, omega, factor
+        self.pins = {} if pins is None else pins
         self.trial = skill if kind == "shared" and factor == 1.0 else dataclasses.replace(skill, banks={name: systems})
         self.name, self._arrives = name, None
 
@@ -130,7 +143,7 @@ class _Candidate:
 
     def wider(self, skill, factor, demos):
         wide = dataclasses.replace(self.systems, capture_radius=factor * self.systems.capture_radius)
-        return _Candidate(skill, self.name, self.kind, wide, self.omega, factor).measure(demos)
+        return _Candidate(skill, self.name, self.kind, wide, self.omega, factor, self.pins).measure(demos)
 
 
 def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel, tolerance, shared_known,
@@ -164,12 +177,18 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
         for index in range(len(grid)):
             own_at(index)
         best = _first_arriving(skill, candidates, travel_needed, demos)
+    lowest = min(c.rmse for c in candidates)
+    if best is None and not skill.systems.certified:
+        best = _pinned_arriving(skill, name, fit_bank, weights, [c for c in candidates if c.kind == "own"],
+                                travel_needed, demos, candidates)
+        if best is not None:
+            # like a certificate, the pins' price: beyond tolerance squared, another K may do better
+            row["pinned"], row["costly"] = sorted(best.pins), best.rmse > tolerance ** 2 * lowest
     own = [c for c in candidates if c.kind == "own"]
     if own:
         row["rmse_own"] = min(c.rmse for c in own)
     elif errors:
         row["error"] = errors[0]
-    lowest = min(c.rmse for c in candidates)
     checks = {} if shared._arrives is None else {"shared": shared._arrives}
     own_chosen = best is not None and best.kind == "own"       # (perhaps with a wider capture)
     if own_chosen or any(c._arrives is not None for c in own):
@@ -198,6 +217,68 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
         row["capture_factor" if best.kind == "own" else "shared_capture_factor"] = best.factor
     row["kept"], row["rmse"] = best is not shared, best.rmse
     return (None if best is shared else best.systems), row
+
+
+def rest_points(systems) -> np.ndarray:
+    """(K, D) the positions where each system comes to rest (first order: ``A_i x + b_i = 0``;
+    second order: zero velocity and zero acceleration)."""
+    D = systems.n_dims // systems.order
+    rows = slice(D * (systems.order - 1), systems.n_dims)
+    return np.array([np.linalg.solve(A[rows, :D], -b[rows]) for A, b in zip(systems.A, systems.b)])
+
+
+def trapping_systems(skill, systems) -> list[int]:
+    """The inner systems whose rest point lies where their own state owns the weights (the GMM
+    weighting at rest there): a point that slows down in that state's region, after a hold or a
+    push, is drawn to that rest point and stays there, short of the goal."""
+    gmm = skill.weighting("gmm")
+    D = skill.n_positions
+    trapped = []
+    for i, x in enumerate(rest_points(systems)[:-1]):
+        gmm.reset()
+        h = gmm.step(np.concatenate([x, np.zeros(systems.n_dims - D)]))
+        if int(np.argmax(h)) == i:
+            trapped.append(i)
+    return trapped
+
+
+def successors(skill) -> np.ndarray:
+    """(K,) for each state the one that follows it in the demonstrations (by when each state is
+    occupied; the states' order without learned timing); the last state follows itself."""
+    centres = skill.time_centres
+    order = np.argsort(centres, kind="stable") if centres is not None else np.arange(skill.n_states)
+    nxt = np.empty(skill.n_states, dtype=int)
+    nxt[order[:-1]] = order[1:]
+    nxt[order[-1]] = order[-1]
+    return nxt
+
+
+def _pinned_arriving(skill, name, fit_bank, weights, own, travel_needed, demos, candidates):
+    """The best of the banks ``own`` (:data:`PIN_CANDIDATES` of lowest RMSE) refitted with each
+    trapping system pinned to the rest point of the system that follows it (the goal for the last):
+    the first that arrives, or None. Each refit is added to ``candidates``."""
+    K = skill.n_states
+    nxt = successors(skill)
+    found = []
+    for base in sorted(own, key=lambda c: c.rmse)[:PIN_CANDIDATES]:
+        systems, pins = base.systems, {}
+        for _ in range(PIN_ROUNDS):
+            new = [i for i in trapping_systems(skill, systems) if i not in pins]
+            if not new:
+                break
+            rest = rest_points(systems)
+            pins = {**pins, **{i: rest[nxt[i]] if nxt[i] != K - 1 else skill.goal for i in new}}
+            try:
+                systems = fit_bank(weights, base.omega, pins=pins)
+            except (ValueError, StableFitError):
+                break
+            pinned = _Candidate(skill, name, "own", systems, base.omega, pins=dict(pins)).measure(demos)
+            candidates.append(pinned)
+            arriving = _first_arriving(skill, [pinned], travel_needed, demos)
+            if arriving is not None:
+                found.append(arriving)
+                break
+    return min(found, key=lambda c: c.rmse, default=None)
 
 
 def bracket_minimum(value, n: int, start: int = 1) -> int:

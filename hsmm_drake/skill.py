@@ -300,9 +300,11 @@ class Skill:
         report.update(eps=eps, formulation=formulation, requested=stability, attractors=attractors, n_states=n_states,
                       order=order)
 
-        def systems_of(kind, weights, frequency=None):
+        def systems_of(kind, weights, frequency=None, pins=None):
             inner = ([None] * (n_states - 1) if attractors == "free"
                      else [e[:len(goal)] for e in segment_ends(hsmm, states)[:-1]])
+            if pins:                      # inner systems pinned to these rest points (banks.py)
+                inner = [pins.get(i, t) for i, t in enumerate(inner)]
             if order == 2:
                 D = len(goal)
                 accelerations = [v[:, D:] for v in velocities]
@@ -374,7 +376,7 @@ class Skill:
         if banks != "shared":
             subset = _spread_subset(demos, AUTO_DEMOS)
             skill.banks, report["banks"] = choose_banks(
-                skill, lambda h, w: systems_of(skill.stability, h, w), states, subset, banks,
+                skill, lambda h, w, pins=None: systems_of(skill.stability, h, w, pins), states, subset, banks,
                 frequencies=[f / duration for f in BANK_OMEGA_FACTORS] if order == 2 and not fixed_omega else (),
                 min_travel=MIN_TRAVEL_RATIO, tolerance=auto_tolerance,
                 shared_arrives=ARRIVAL_MECHANISMS if report.get("arrives", {}).get(skill.stability) else (),
@@ -382,7 +384,7 @@ class Skill:
                 if stability == "auto" and skill.stability != "certified" else None)
             if banks == "auto" and "arrives" in report:
                 report["arrives_with_banks"] = all(row.get("arrives", True) for row in report["banks"].values())
-                report["costly_certified"] = [name for name, row in report["banks"].items() if row.get("costly")]
+                report["costly_fallbacks"] = [name for name, row in report["banks"].items() if row.get("costly")]
         skill.fit_report = report
         if "n_states_table" in report and not _arrives(report, skill.stability):
             # no formulation of this K both arrives and reproduces (or a mechanism arrives only
@@ -876,9 +878,9 @@ def _arriving_alternative(cls, demos, dt, skill, tolerance, options) -> "Skill":
 def _arrives(report, stability) -> bool:
     """Whether a skill of ``stability="auto"`` arrives, by its fit report; with banks, every
     mechanism arrives and none only with certified systems far less accurate than its via points
-    (``costly_certified``)."""
+    (``costly_fallbacks``)."""
     if "arrives_with_banks" in report:
-        return report["arrives_with_banks"] and not report.get("costly_certified")
+        return report["arrives_with_banks"] and not report.get("costly_fallbacks")
     return report.get("arrives", {}).get(stability, True)
 
 

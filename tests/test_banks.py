@@ -134,7 +134,9 @@ def test_the_frequency_is_climbed_to_the_best_that_arrives(monkeypatch, arriving
     real_fit = skill_module.fit_second_order_systems
 
     def counting_fit(*args, **kwargs):
-        fitted.append(kwargs.get("omega"))
+        target = kwargs.get("target")
+        if not isinstance(target, list) or all(t is None for t in target[:-1]):   # (not a pinned refit)
+            fitted.append(kwargs.get("omega"))
         return real_fit(*args, **kwargs)
 
     def reproduction(self, mechanisms=("gmm",), **kwargs):
@@ -314,7 +316,7 @@ def test_a_costly_certificate_sends_the_search_to_another_number_of_states(monke
     arriving.clear()                                  # no K arrives without it: the certificate
     skill = Skill.fit(demos, dt, "auto", candidates=(4, 5, 6), order=2)
     assert skill.n_states == 4 and skill.banks["hmm"].certified
-    assert skill.fit_report["costly_certified"] == ["hmm"]
+    assert skill.fit_report["costly_fallbacks"] == ["hmm"]
 
 
 @settings(max_examples=200, deadline=None)
@@ -333,3 +335,64 @@ def test_the_bracket_search_finds_the_least_of_any_unimodal_sequence(n, data):
 
     assert bracket_minimum(value, n) == low
     assert len(asked) == len(set(asked)) and len(asked) <= n
+
+
+def test_a_bank_whose_systems_trap_the_point_is_refitted_with_pins_before_a_certificate(monkeypatch):
+    """Where no bank arrives because inner systems come to rest inside their own state's region
+    (as GMM after a hold on a retraced stem), the bank is refitted with those systems pinned to
+    the next system's rest point, and kept instead of certified systems when it arrives."""
+    from hsmm_drake.banks import trapping_systems
+
+    check = Skill.arrival_check
+
+    def arrival_check(self, mechanisms=("gmm", "hmm"), **options):
+        systems = self.systems_for("gmm")
+        if "gmm" in mechanisms and not systems.certified and trapping_systems(self, systems):
+            return {"arrived": 0, "of": 1, "worst": 0.5}          # rests at a trapping system
+        return check(self, mechanisms, **options)
+
+    monkeypatch.setattr(Skill, "arrival_check", arrival_check)
+    demos, dt = make_shape("stem", n_demos=4, n_samples=100, dt=0.02)
+    skill = Skill.fit(demos, dt, 6, stability="auto")
+    row = skill.fit_report["banks"]["gmm"]
+    assert row["arrives"] and row["kept"] and row["pinned"]
+    assert "certified" not in row and not skill.banks["gmm"].certified
+    assert trapping_systems(skill, skill.systems)           # the shared ones trap
+    assert trapping_systems(skill, skill.banks["gmm"]) == []
+    # the pinned bank keeps the guarantees of every bank
+    rates = contraction_rates(skill.banks["gmm"].A, skill.banks["gmm"].metric)
+    assert np.all(rates <= -skill.banks["gmm"].eps * (1 - 1e-6))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(1, 3), st.sampled_from([1, 2]), st.integers(0, 2 ** 31 - 1))
+def test_rest_points_are_where_each_system_stands_still(D, order, seed):
+    from hsmm_drake.banks import rest_points
+    from hsmm_drake.learning.stable_ds import LinearSystems
+
+    rng = np.random.default_rng(seed)
+    K, n = 3, D * order
+    A = rng.normal(size=(K, n, n)) - 3.0 * np.eye(n)
+    if order == 2:                                    # F = [[0, I], [A_x, A_v]], c = (0, b)
+        A[:, :D, :] = 0.0
+        A[:, :D, D:] = np.eye(D)
+        A[:, D:, :D] -= 2.0 * np.eye(D)
+    b = rng.normal(size=(K, n))
+    if order == 2:
+        b[:, :D] = 0.0
+    systems = LinearSystems(A=A, b=b, A_init=A, b_init=b, eps=0.1, solver="Clarabel", order=order)
+    x = rest_points(systems)
+    assert x.shape == (K, D)
+    for i in range(K):
+        z = np.concatenate([x[i], np.zeros(n - D)])
+        np.testing.assert_allclose(A[i] @ z + b[i], 0.0, atol=1e-8 * (1 + np.abs(b[i]).max()))
+
+
+def test_the_state_that_follows_is_the_next_one_occupied():
+    from hsmm_drake.banks import successors
+
+    demos, dt = make_shape("hook", n_demos=3, n_samples=60, dt=0.03)
+    skill = Skill.fit(demos, dt, 4, stability="via_points", banks="shared")
+    shuffled = dataclasses.replace(skill, time_centres=np.array([5.0, 40.0, 20.0, 60.0]))
+    assert successors(shuffled).tolist() == [2, 3, 1, 3]
+    assert successors(dataclasses.replace(skill, time_centres=None)).tolist() == [1, 2, 3, 3]

@@ -116,3 +116,11 @@ def test_bad_input_gets_a_clear_error_and_no_traceback(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["reproduce", "m.npz", "-w", "nonsense"])
     assert "unknown weighting" in capsys.readouterr().err
+
+
+def test_the_fit_summary_names_what_auto_chose_for_a_bank():
+    from hsmm_drake.cli.fit import _bank_text
+
+    assert _bank_text("gmm", {"omega": 2.0, "pinned": [3, 4]}) == "gmm (metric 2/s, pinned 3,4)"
+    assert _bank_text("hmm", {"certified": True}) == "hmm (certified)"
+    assert _bank_text("hsmm", {"shared_capture_factor": 2.0}) == "hsmm (the shared ones, capture x2)"

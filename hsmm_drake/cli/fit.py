@@ -110,7 +110,7 @@ def run(args) -> int:
 
 
 def _bank_text(name: str, row: dict) -> str:
-    """``gmm (metric 4.5/s, capture x2)``: what "auto" chose for one weighting's systems."""
+    """``gmm (metric 4.5/s, pinned 3,4, capture x2)``: what "auto" chose for one weighting's systems."""
     details = []
     if row.get("certified"):
         details.append("certified")
@@ -118,6 +118,8 @@ def _bank_text(name: str, row: dict) -> str:
         details.append("the shared ones")
     if "omega" in row:
         details.append(f"metric {row['omega']:.3g}/s")
+    if row.get("pinned"):
+        details.append("pinned " + ",".join(str(i) for i in row["pinned"]))
     factor = row.get("capture_factor", row.get("shared_capture_factor"))
     if factor:
         details.append(f"capture x{factor:g}")
