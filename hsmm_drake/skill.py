@@ -93,6 +93,14 @@ times the movement's length. The other systems keep the slow common margin eps."
 ARRIVAL_MECHANISMS = ("gmm", "hmm")
 """The weightings ``stability="auto"`` checks for arrival: the ones that depend on the position
 (TIME, HSMM and tHSMM end on the last state whatever the systems)."""
+VELOCITY_SPREAD = 2.0
+"""The default ``velocity_spread``. Measured with tests/benchmarks/bench_lasa.py's protocol (RMSE
+over the DMP's, GMM / HMM / HSMM): the 34 shapes were the same at 2, 2.5 and 3 (0.95 / 0.94 /
+0.89 at 2, 0.94 / 0.94 / 0.90 at 3); on the 16 letters of tests/benchmarks/_letters.py drawn
+twice (seeds 0 and 1), 2 was the best of 1.75, 2, 2.25, 2.5 and 3 (1.64 / 1.47 / 1.14 over both
+draws, against 1.99 / 1.54 / 1.29 at 3): a narrower spread tells the passes of a retraced
+stroke apart by their velocity. The figures are not smooth in the spread; every rollout arrived
+at each of them."""
 MIN_TRAVEL_RATIO = 0.6
 """``stability="auto"`` keeps the certificate only if its rollouts travel at least this fraction of
 the demonstrations' path length (median), or if the via-point systems' do not either."""
@@ -157,7 +165,7 @@ class Skill:
     @_single_threaded_blas
     def fit(cls, demos, dt: float, n_states: int | str = "auto", *, stability: str = "auto", eps: float | None = None,
             formulation: str = "blended", attractors: str = "free", capture: float = 0.05,
-            form: str = DEFAULT_HSMM_FORM, order: int | None = None, velocity_spread: float = 3.0,
+            form: str = DEFAULT_HSMM_FORM, order: int | None = None, velocity_spread: float = VELOCITY_SPREAD,
             time_kernels: str = "learned", terminal_rate: float | None = TERMINAL_RATE,
             auto_tolerance: float = 1.25, hsmm_options: dict | None = None,
             candidates=None, omega: float | None = None, banks: str | tuple | None = None) -> "Skill":
@@ -197,7 +205,8 @@ class Skill:
                 tasks keep order 1 (the paper's experiments).
             velocity_spread: second order only: the weightings observe the velocity with this
                 many times the demonstrations' spread (:func:`spread_velocities`), since a
-                reproduction's speed departs from the demonstrated one more than its position.
+                reproduction's speed departs from the demonstrated one more than its position
+                (the default: :data:`VELOCITY_SPREAD`).
             time_kernels: "learned": the TIME weighting's kernels sit where and as long as each
                 state is occupied in the demonstrations (:func:`state_timing`), so TIME blends
                 the systems over the stretches they were fitted on; "equal": the paper's kernels,

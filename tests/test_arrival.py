@@ -75,8 +75,8 @@ def test_certified_gmm_and_hmm_arrive_from_every_start():
     from hsmm_drake.data import load_lasa
 
     demos, dt = load_lasa("Multi_Models_1", n_samples=100)
-    # the stiffest candidate metric: the one whose slow margin needs the handover
-    skill = Skill.fit(demos, dt, 6, stability="certified", order=2, omega=24.0 / (100 * dt))
+    # the stiffest candidate metric and the wider velocity spread: where the slow margin needs the handover
+    skill = Skill.fit(demos, dt, 6, stability="certified", order=2, omega=24.0 / (100 * dt), velocity_spread=3.0)
     assert max(_literal_end_distances(skill, demos, ("gmm", "hmm"))) <= 0.01
     slow = dataclasses.replace(skill.systems, capture_radius=0.0)
     skill.systems = slow

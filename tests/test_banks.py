@@ -353,7 +353,8 @@ def test_a_bank_whose_systems_trap_the_point_is_refitted_with_pins_before_a_cert
 
     monkeypatch.setattr(Skill, "arrival_check", arrival_check)
     demos, dt = make_shape("stem", n_demos=4, n_samples=100, dt=0.02)
-    skill = Skill.fit(demos, dt, 6, stability="auto")
+    # (at this spread every frequency's bank traps: the case is a real one)
+    skill = Skill.fit(demos, dt, 6, stability="auto", velocity_spread=3.0)
     row = skill.fit_report["banks"]["gmm"]
     assert row["arrives"] and row["kept"] and row["pinned"]
     assert "certified" not in row and not skill.banks["gmm"].certified
