@@ -29,6 +29,7 @@ from 8.2 times the DMP's, certified, to 3.7 times, pinned).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -142,8 +143,31 @@ class _Candidate:
         return self._arrives
 
     def wider(self, skill, factor, demos):
-        wide = dataclasses.replace(self.systems, capture_radius=factor * self.systems.capture_radius)
+        """These systems with a capture radius ``factor`` times wider (at most
+        :func:`capture_limit`), or None when the limit leaves it as it is."""
+        radius = min(factor * self.systems.capture_radius,
+                     capture_limit(self.systems, [d[0] for d in skill.demos] + [skill.start]))
+        if radius <= self.systems.capture_radius:
+            return None
+        wide = dataclasses.replace(self.systems, capture_radius=radius)
         return _Candidate(skill, self.name, self.kind, wide, self.omega, factor, self.pins).measure(demos)
+
+
+def capture_limit(systems, starts) -> float:
+    """The widest capture radius that leaves every start in ``starts`` (positions, at rest) out
+    of the handover: half the metric distance from the goal of the nearest. A movement that starts
+    close to its own goal (a closed shape: an O, a D) is then not handed to the last system, which
+    would hold it there, before it has left; infinite without a goal."""
+    if systems.goal is None:
+        return math.inf
+    M = systems.contraction_metric
+    D = systems.n_positions
+    nearest = math.inf
+    for x in starts:
+        e = np.zeros(systems.n_dims)
+        e[:D] = np.asarray(x, dtype=float) - systems.goal[:D]
+        nearest = min(nearest, math.sqrt(max(0.0, float(e @ e if M is None else e @ M @ e))))
+    return 0.5 * nearest
 
 
 def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel, tolerance, shared_known,
@@ -199,9 +223,11 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
         except (ValueError, StableFitError) as err:
             row["certified_error"] = str(err)[:200]
         else:
-            checks["certified"] = certified.arrives(demos)
+            # (certified systems that stay put arrive only where the movement starts near its goal)
+            certified.measure(demos)
+            checks["certified"] = certified.travel >= travel_needed and certified.arrives(demos)
             if checks["certified"]:
-                best = certified.measure(demos)
+                best = certified
                 row["rmse_certified"] = certified.rmse
                 # the certificate's price: beyond tolerance squared, another K may do better
                 row["certified"], row["costly"] = True, certified.rmse > tolerance ** 2 * lowest
@@ -320,7 +346,7 @@ def _first_arriving(skill, candidates, travel_needed, demos):
             return c
         for factor in CAPTURE_GROWTH if c.systems.capture_radius > 0 else ():
             wide = c.wider(skill, factor, demos)
-            if best is not None and wide.rmse >= best.rmse:
+            if wide is None or best is not None and wide.rmse >= best.rmse:
                 break
             if wide.travel >= travel_needed and wide.arrives(demos):
                 best = wide

@@ -69,7 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _rollout_kernel
-from .banks import BANK_MECHANISMS, BANKS, choose_banks
+from .banks import BANK_MECHANISMS, BANKS, capture_limit, choose_banks
 from .learning import GaussianHSMM, select_n_states
 from .learning._em import TOL as HSMM_TOL
 from .learning.model_selection import CRITERIA
@@ -346,6 +346,10 @@ class Skill:
                 position_block = systems.contraction_metric[:len(goal), :len(goal)]
                 radius = capture * span * math.sqrt(float(np.linalg.eigvalsh(position_block)[0]))
                 systems = dataclasses.replace(systems, capture_radius=radius)
+            # a movement that starts close to its goal (a closed shape) leaves before the handover
+            limit = capture_limit(systems, [x[0] for x in demos] + [start])
+            if systems.capture_radius > limit:
+                systems = dataclasses.replace(systems, capture_radius=limit)
             return systems
 
         def make(kind):

@@ -152,3 +152,48 @@ def test_with_banks_certified_systems_for_all_are_not_bought_with_arrival(monkey
     monkeypatch.setattr(Skill, "reproduction_check", fake_reproduction)
     assert Skill.fit(demos, dt, 4, order=2, banks="shared").stability == "certified"
     assert Skill.fit(demos, dt, 4, order=2, banks="auto").stability == "via_points"
+
+
+def _nearly_closed_circle(n_demos=4, n=100, gap=0.01, seed=0):
+    """Circles drawn from rest to rest that end ``gap`` of a turn short of where they started:
+    the start is about 2 % of the span from the goal, inside the usual capture radius (5 %)."""
+    rng = np.random.default_rng(seed)
+    demos = []
+    for _ in range(n_demos):
+        s = np.linspace(0.0, 1.0, n)
+        phase = (1 - gap) * 2 * np.pi * (3 * s ** 2 - 2 * s ** 3)       # at rest at both ends
+        r = 10.0 * (1 + 0.02 * rng.uniform(-1, 1))
+        demos.append(np.column_stack([r * np.sin(phase), r * (1 - np.cos(phase))]))
+    return demos, 0.02
+
+
+def test_a_closed_shape_that_starts_near_its_goal_is_not_held_there():
+    """The handover to the last system must not catch a movement at its start: with the start
+    inside the usual capture radius, every mechanism stayed put. The capture radius is now at most
+    half the metric distance of the nearest start, so every mechanism travels the circle; one
+    that cannot tell the end from the start (GMM) is never given systems that stay put instead."""
+    from hsmm_drake.banks import capture_limit
+
+    demos, dt = _nearly_closed_circle()
+    assert np.linalg.norm(demos[0][0] - demos[0][-1]) < 0.05 * span(demos)
+    skill = Skill.fit(demos, dt, 6, order=2)
+    starts = [x[0] for x in demos] + [skill.start]
+    for name in ("time", "gmm", "hmm", "hsmm", "thsmm"):
+        systems = skill.systems_for(name)
+        assert systems.capture_radius <= capture_limit(systems, starts) * (1 + 1e-12)
+        assert skill.reproduction_check((name,))["travel_ratio"] >= 0.6, name
+    for name in ("time", "thsmm"):
+        assert skill.reproduction_check((name,))["rmse"] < 0.1 * span(demos), name
+
+
+def test_the_capture_limit_is_half_the_metric_distance_of_the_nearest_start():
+    from hsmm_drake.banks import capture_limit
+    from hsmm_drake.learning.stable_ds import LinearSystems
+
+    A = np.tile(-np.eye(4), (2, 1, 1))
+    M = np.diag([4.0, 1.0, 9.0, 9.0])
+    systems = LinearSystems(A=A, b=np.zeros((2, 4)), A_init=A, b_init=np.zeros((2, 4)), eps=0.1, solver="Clarabel",
+                            goal=np.array([1.0, 1.0, 0.0, 0.0]), metric=M, order=2)
+    # (velocities are zero at a start: only the position block counts)
+    assert capture_limit(systems, [[2.0, 1.0], [1.0, 4.0]]) == pytest.approx(0.5 * 2.0)
+    assert capture_limit(dataclasses.replace(systems, goal=None), [[2.0, 1.0]]) == np.inf

@@ -254,9 +254,9 @@ def test_a_mechanism_that_arrives_nowhere_else_gets_certified_systems(monkeypatc
         return check(self, mechanisms, **options)
 
     monkeypatch.setattr(Skill, "arrival_check", arrival_check)
-    demos, dt = make_shape("crossing", n_demos=4, n_samples=100, dt=0.02)
+    demos, dt = make_shape("hook", n_demos=4, n_samples=100, dt=0.02)
     skill = Skill.fit(demos, dt, 6, stability="auto")
-    assert skill.stability == "via_points"           # the crossing cannot be certified
+    assert skill.stability == "via_points"           # (the others keep their via points)
     report = skill.fit_report["banks"]
     assert report["hmm"]["certified"] and skill.banks["hmm"].certified
     assert report["hmm"]["arrives"] and report["gmm"]["arrives"] and "certified" not in report["gmm"]
@@ -266,6 +266,11 @@ def test_a_mechanism_that_arrives_nowhere_else_gets_certified_systems(monkeypatc
     explicit = Skill.fit(demos, dt, 6, stability="via_points")
     assert not any(bank.certified for bank in explicit.banks.values())
     assert not explicit.fit_report["banks"]["hmm"]["arrives"]
+    # on the crossing, certified systems do not follow it: HMM never drives systems that stay put
+    demos, dt = make_shape("crossing", n_demos=4, n_samples=100, dt=0.02)
+    skill = Skill.fit(demos, dt, 6, stability="auto")
+    assert "certified" not in skill.fit_report["banks"]["hmm"]
+    assert skill.reproduction_check(("hmm",))["travel_ratio"] >= 0.6
 
 
 def test_systems_that_rest_short_of_the_goal_are_handed_over_from_farther_out(monkeypatch):

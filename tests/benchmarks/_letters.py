@@ -1,4 +1,5 @@
-"""One-stroke capital letters drawn as a person would, a validation set that nothing was tuned on.
+"""One-stroke capital letters drawn as a person would, a validation set (the velocity spread's
+default was chosen on the first sixteen with the LASA shapes; nothing else was tuned on them).
 
 Unlike :mod:`hsmm_drake.shapes` (straight strokes from rest to rest), the pen does not stop at
 every corner: it slows down to about a quarter of its speed there and only comes to rest where
@@ -30,7 +31,21 @@ LETTERS = {
     "Z": [(-1, 1.5), (1, 1.5), (-1, -1.5), (1, -1.5)],
 }
 CURVES = ("O", "C", "S", "U")
-NAMES = tuple(LETTERS) + CURVES
+LATER = {
+    "L": [(-1, 1.5), (-1, -1.5), (1, -1.5)],
+    "P": [(-1, -1.5), (-1, 1.5), (0.6, 1.5), (1, 1.0), (1, 0.5), (0.6, 0), (-1, 0)],
+    "R": [(-1, -1.5), (-1, 1.5), (0.6, 1.5), (1, 1.0), (1, 0.5), (0.6, 0), (-1, 0), (1, -1.5)],
+    "D": [(-1, -1.5), (-1, 1.5), (0.3, 1.5), (1, 0.7), (1, -0.7), (0.3, -1.5), (-0.9, -1.5)],
+    "B": [(-1, -1.5), (-1, 1.5), (0.5, 1.5), (0.9, 1.1), (0.5, 0), (-1, 0), (0.6, 0), (1, -0.5), (0.6, -1.5),
+          (-0.9, -1.5)],
+    "G": [(1, 1), (0, 1.5), (-1, 0.8), (-1, -0.8), (0, -1.5), (1, -0.8), (1, 0), (0, 0)],
+    "J": [(1, 1.5), (1, -1), (0.3, -1.5), (-0.5, -1.5), (-1, -0.8)],
+    "X": [(-1, 1.5), (1, -1.5), (0, 0), (1, 1.5), (-1, -1.5)],
+}
+"""Letters added after the first sixteen (they come last, so those keep their draws): D and B end
+close to where they start (a closed shape), X crosses itself and turns back."""
+NAMES = tuple(LETTERS) + CURVES + tuple(LATER)
+LETTERS.update(LATER)
 
 
 def _curve_points(name: str, rng) -> np.ndarray:
