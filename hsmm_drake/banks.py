@@ -88,8 +88,8 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
             not arrive are tried with a capture radius :data:`CAPTURE_GROWTH` times larger.
         shared_arrives: the mechanisms under which the shared systems are known to arrive (their
             check is then not repeated).
-        tolerance: certified systems reproducing more than ``tolerance`` squared times worse
-            than the best candidate are ``costly``.
+        tolerance: certified or pinned systems reproducing more than ``tolerance`` squared times
+            worse than the best candidate are ``costly``.
         fit_certified: weights -> certified LinearSystems, or None: fitted where nothing else
             arrives, and kept if they arrive.
 
@@ -281,9 +281,8 @@ def successors(skill) -> np.ndarray:
 
 def _pinned_arriving(skill, name, fit_bank, weights, own, travel_needed, demos, candidates):
     """The best of the banks ``own`` (:data:`PIN_CANDIDATES` of lowest RMSE) refitted with each
-    trapping system pinned to the rest point of the system that follows it (the goal for the last):
-    the first that arrives, or None. Each refit is added to ``candidates``."""
-    K = skill.n_states
+    trapping system pinned to the rest point of the system that follows it (the last one's is the
+    goal): the first that arrives, or None. Each refit is added to ``candidates``."""
     nxt = successors(skill)
     found = []
     for base in sorted(own, key=lambda c: c.rmse)[:PIN_CANDIDATES]:
@@ -293,7 +292,7 @@ def _pinned_arriving(skill, name, fit_bank, weights, own, travel_needed, demos, 
             if not new:
                 break
             rest = rest_points(systems)
-            pins = {**pins, **{i: rest[nxt[i]] if nxt[i] != K - 1 else skill.goal for i in new}}
+            pins = {**pins, **{i: rest[nxt[i]] for i in new}}
             try:
                 systems = fit_bank(weights, base.omega, pins=pins)
             except (ValueError, StableFitError):

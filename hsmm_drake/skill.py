@@ -565,8 +565,9 @@ class Skill:
         demonstrations, all of them even when ``demos`` is a few) from the goal. A rollout
         without a hold stops early once it is inside half the capture ball and close enough in
         the systems' metric that it cannot leave the tolerance again. Returns ``arrived`` and
-        ``of`` (counts) and ``worst``, the largest distance over the span where a rollout stopped. Stops at the first rollout that
-        does not arrive (``arrived`` is then a lower bound)."""
+        ``of`` (counts) and ``worst``, the largest distance over the span where a rollout
+        stopped. Stops at the first rollout that does not arrive (``arrived`` is then a lower
+        bound)."""
         demos = self.demos if demos is None else demos
         if not demos:
             raise ValueError("the skill keeps no demonstrations (it was loaded from a file)")
@@ -608,8 +609,8 @@ class Skill:
         With x0 the default start, S = sigma R is the rotation and uniform scaling that maps
         ``old goal - x0`` to ``goal - x0`` (a translation when the old goal is the start). Every
         part moves with it (every bank of :attr:`banks` as the shared systems): Gaussians
-        (``x0 + S (mu - x0)``, ``S Sigma S^T``) and systems (``A_i <- R A_i R^T``, the field ``S f(S^-1 (x - x0) + x0)``); the certificate's metric
-        becomes ``R P R^T`` and the capture radius scales by sigma. A reproduction of the moved
+        (``x0 + S (mu - x0)``, ``S Sigma S^T``) and systems (``A_i <- R A_i R^T``, the field
+        ``S f(S^-1 (x - x0) + x0)``); the certificate's metric becomes ``R P R^T`` and the capture radius scales by sigma. A reproduction of the moved
         skill is the image of a reproduction of this one, for every weighting (GMM weights at
         S-images are the same, the common det S cancels in the normalisation), so every
         guarantee of this skill holds for the moved one, with the same margin.
@@ -890,8 +891,8 @@ def _arriving_alternative(cls, demos, dt, skill, tolerance, options) -> "Skill":
 
 def _arrives(report, stability) -> bool:
     """Whether a skill of ``stability="auto"`` arrives, by its fit report; with banks, every
-    mechanism arrives and none only with certified systems far less accurate than its via points
-    (``costly_fallbacks``)."""
+    mechanism arrives and none only with certified or pinned systems far less accurate than its
+    best candidate (``costly_fallbacks``)."""
     if "arrives_with_banks" in report:
         return report["arrives_with_banks"] and not report.get("costly_fallbacks")
     return report.get("arrives", {}).get(stability, True)
