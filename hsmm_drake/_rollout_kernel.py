@@ -24,9 +24,11 @@ ENABLED = True
 
 def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv, log_norm, observe,
                    startprob, transmat, pmf, ends_at, state0, centres, sigma, safe_lo, safe_hi,
-                   rows, b, goal, metric, radius, stop_metric, stop_goal, path):
+                   rows, b, goal, metric, radius, arm2, stop_metric, stop_goal, path):
     """(X, H, steps done, state, gave_up): the loop of Skill._integrate for one filter kind; with
-    ``path`` (n_steps rows) the filter reads its rows instead of integrating the systems."""
+    ``path`` (n_steps rows) the filter reads its rows instead of integrating the systems; the
+    capture acts once the state has been ``arm2`` (a squared distance in ``metric``) from the goal
+    (LinearSystems.arming_radius; 0: from the start)."""
     Dz = z0.shape[0]
     D = Dz // order
     K = b.shape[0]
@@ -37,6 +39,7 @@ def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv
     f = np.empty(Dz)
     no_obs = np.zeros(K)
     replay = path.shape[0] > 0
+    armed = not arm2 > 0.0
     for n in range(n_steps):
         if replay:
             z = path[n].copy()
@@ -86,7 +89,13 @@ def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv
             H[n, i] = h[i]
         if replay:
             continue
-        if settled2 > 0.0:
+        if not armed:
+            q = 0.0
+            for a in range(Dz):
+                for c in range(Dz):
+                    q += (z[a] - goal[a]) * metric[a, c] * (z[c] - goal[c])
+            armed = q >= arm2
+        if settled2 > 0.0 and armed:
             q = 0.0
             for a in range(Dz):
                 for c in range(Dz):
@@ -99,7 +108,7 @@ def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv
                 for e in range(D, Dz):
                     z[e] = 0.0
         else:
-            _kernels.blend_velocity(rows, b, goal, metric, radius, z, h, f)
+            _kernels.blend_velocity(rows, b, goal, metric, radius if armed else 0.0, z, h, f)
             z = z.copy()
             if order == 1:
                 for e in range(Dz):
@@ -137,7 +146,7 @@ class _Dummy:
     """Systems that are never used (the filter replays a path)."""
 
     def __init__(self, K, Dz):
-        self.contraction_metric, self.goal, self.capture_radius = None, None, 0.0
+        self.contraction_metric, self.goal, self.capture_radius, self.arming_radius = None, None, 0.0, 0.0
         self._rows, self.b = np.zeros((K * Dz, Dz)), np.zeros((K, Dz))
         self._goal, self._metric = np.zeros(Dz), np.eye(Dz)
 
@@ -173,7 +182,8 @@ def rollout(weighting, z0, n_steps: int, held, settled: float, systems, order: i
         np.ascontiguousarray(pmf, dtype=float), bool(ends_at), np.ascontiguousarray(weighting._state, dtype=float),
         np.ascontiguousarray(centres, dtype=float), np.ascontiguousarray(sigma, dtype=float),
         float(safe[0]), float(safe[1]), systems._rows, systems.b, systems._goal, systems._metric,
-        float(systems.capture_radius), np.ascontiguousarray(np.eye(Dz) if M is None else M, dtype=float),
+        float(systems.capture_radius), float(systems.arming_radius) ** 2,
+        np.ascontiguousarray(np.eye(Dz) if M is None else M, dtype=float),
         np.ascontiguousarray(goal, dtype=float), np.zeros((0, z0.shape[0])) if path is None else path)
     if gave_up:
         return None

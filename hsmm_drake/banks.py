@@ -143,21 +143,22 @@ class _Candidate:
         return self._arrives
 
     def wider(self, skill, factor, demos):
-        """These systems with a capture radius ``factor`` times wider (at most
-        :func:`capture_limit`), or None when the limit leaves it as it is."""
-        radius = min(factor * self.systems.capture_radius,
-                     capture_limit(self.systems, [d[0] for d in skill.demos] + [skill.start]))
-        if radius <= self.systems.capture_radius:
-            return None
-        wide = dataclasses.replace(self.systems, capture_radius=radius)
+        """These systems with a capture radius ``factor`` times wider, arming beyond
+        :func:`capture_limit`."""
+        radius = factor * self.systems.capture_radius
+        arming = radius > capture_limit(self.systems, [d[0] for d in skill.demos] + [skill.start])
+        wide = dataclasses.replace(self.systems, capture_radius=radius,
+                                   capture_arming=self.systems.capture_arming or arming)
         return _Candidate(skill, self.name, self.kind, wide, self.omega, factor, self.pins).measure(demos)
 
 
 def capture_limit(systems, starts) -> float:
-    """The widest capture radius that leaves every start in ``starts`` (positions, at rest) out
-    of the handover: half the metric distance from the goal of the nearest. A movement that starts
-    close to its own goal (a closed shape: an O, a D) is then not handed to the last system, which
-    would hold it there, before it has left; infinite without a goal."""
+    """The widest capture radius that acts from the start without holding a movement at any
+    start in ``starts`` (positions, at rest): half the metric distance from the goal of the
+    nearest; infinite without a goal. A wider capture must arm (``capture_arming`` of
+    :class:`~hsmm_drake.learning.stable_ds.LinearSystems`): a movement that starts
+    close to its own goal (a closed shape: an O, a D) would otherwise be handed to the last system,
+    which holds it there, before it has left."""
     if systems.goal is None:
         return math.inf
     M = systems.contraction_metric
@@ -345,7 +346,7 @@ def _first_arriving(skill, candidates, travel_needed, demos):
             return c
         for factor in CAPTURE_GROWTH if c.systems.capture_radius > 0 else ():
             wide = c.wider(skill, factor, demos)
-            if wide is None or best is not None and wide.rmse >= best.rmse:
+            if best is not None and wide.rmse >= best.rmse:
                 break
             if wide.travel >= travel_needed and wide.arrives(demos):
                 best = wide

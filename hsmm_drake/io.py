@@ -8,42 +8,44 @@ never runs code from it. Every entry is checked on loading; a bad file raises
 Format ``"hsmm_drake-model"``, version 2 (version 1 files, without the optional systems entries
 below, are read too). Entries (K states, D dimensions):
 
-==================  ===================  =============================================
-entry               dtype / shape        meaning
-==================  ===================  =============================================
-format              str                  ``"hsmm_drake-model"``
-version             int                  ``1``
-startprob           float (K,)           ``hsmm.startprob_``
-transmat            float (K, K)         ``hsmm.transmat_`` (zero diagonal)
-means               float (K, D)         ``hsmm.means_``
-covars              float (K, D, D)      ``hsmm.covars_``
-duration_means      float (K,)           ``hsmm.duration_means_`` (steps)
-duration_vars       float (K,)           ``hsmm.duration_vars_`` (steps^2)
-dmax                int                  ``hsmm.dmax_``
-hyperparameters     str (JSON object)    dmax (int or null), left_to_right, reg,
-                                         min_duration_var, right_censored, n_iter, tol,
-                                         params, init_params
-metadata            str (JSON object)    free-form, e.g. ``{"dt": 0.02}``
-mean_length         float (optional)     ``hsmm.mean_length_`` when the model was fitted
-systems_A           float (K, D, D)      ``LinearSystems.A``      } all six present,
-systems_b           float (K, D)         ``LinearSystems.b``      } or none (no
-systems_A_init      float (K, D, D)      ``LinearSystems.A_init`` } systems)
-systems_b_init      float (K, D)         ``LinearSystems.b_init`` }
-systems_eps         float                ``LinearSystems.eps``    }
-systems_solver      str                  ``LinearSystems.solver`` }
-systems_goal        float (D,) opt.      ``LinearSystems.goal`` (the last attractor)
-systems_lyapunov    float (D, D) opt.    ``LinearSystems.lyapunov`` (needs the goal)
-systems_capture     float opt.           ``LinearSystems.capture_radius`` (needs the goal)
-systems_step        float opt.           ``LinearSystems.step`` (Euler step certified)
-systems_metric      float (D, D) opt.    ``LinearSystems.metric`` (second order: the P of the margin)
-systems_order       int opt.             ``LinearSystems.order`` (1 when absent; 2: D even, the
-                                         first D/2 rows of every A_i are [0, I] and of b_i zero)
-bank_<m>__<entry>   as <entry>           a weighting's own systems: ``<entry>`` is one of the
-                                         ``systems_*`` entries above, ``<m>`` a name of
-                                         ``hsmm_drake.banks.BANK_MECHANISMS`` (``Skill.banks``);
-                                         the same checks as the shared systems, which they
-                                         need, with the same goal and order; version 3
-==================  ===================  =============================================
+========================  ===================  =============================================
+entry                     dtype / shape        meaning
+========================  ===================  =============================================
+format                    str                  ``"hsmm_drake-model"``
+version                   int                  ``1``
+startprob                 float (K,)           ``hsmm.startprob_``
+transmat                  float (K, K)         ``hsmm.transmat_`` (zero diagonal)
+means                     float (K, D)         ``hsmm.means_``
+covars                    float (K, D, D)      ``hsmm.covars_``
+duration_means            float (K,)           ``hsmm.duration_means_`` (steps)
+duration_vars             float (K,)           ``hsmm.duration_vars_`` (steps^2)
+dmax                      int                  ``hsmm.dmax_``
+hyperparameters           str (JSON object)    dmax (int or null), left_to_right, reg,
+                                               min_duration_var, right_censored, n_iter, tol,
+                                               params, init_params
+metadata                  str (JSON object)    free-form, e.g. ``{"dt": 0.02}``
+mean_length               float (optional)     ``hsmm.mean_length_`` when the model was fitted
+systems_A                 float (K, D, D)      ``LinearSystems.A``      } all six present,
+systems_b                 float (K, D)         ``LinearSystems.b``      } or none (no
+systems_A_init            float (K, D, D)      ``LinearSystems.A_init`` } systems)
+systems_b_init            float (K, D)         ``LinearSystems.b_init`` }
+systems_eps               float                ``LinearSystems.eps``    }
+systems_solver            str                  ``LinearSystems.solver`` }
+systems_goal              float (D,) opt.      ``LinearSystems.goal`` (the last attractor)
+systems_lyapunov          float (D, D) opt.    ``LinearSystems.lyapunov`` (needs the goal)
+systems_capture           float opt.           ``LinearSystems.capture_radius`` (needs the goal)
+systems_capture_arming    int opt.             ``LinearSystems.capture_arming`` (1 when true; 0 or
+                                               absent: false; needs the capture)
+systems_step              float opt.           ``LinearSystems.step`` (Euler step certified)
+systems_metric            float (D, D) opt.    ``LinearSystems.metric`` (second order: the P of the margin)
+systems_order             int opt.             ``LinearSystems.order`` (1 when absent; 2: D even, the
+                                               first D/2 rows of every A_i are [0, I] and of b_i zero)
+bank_<m>__<entry>         as <entry>           a weighting's own systems: ``<entry>`` is one of the
+                                               ``systems_*`` entries above, ``<m>`` a name of
+                                               ``hsmm_drake.banks.BANK_MECHANISMS`` (``Skill.banks``);
+                                               the same checks as the shared systems, which they
+                                               need, with the same goal and order; version 3
+========================  ===================  =============================================
 
 The guarantees are checked on loading, from eigenvalues, not taken from the file: every system
 contracts at rate eps in its metric (P, or the identity), a pinned system's attractor is the goal
@@ -98,7 +100,7 @@ _REQUIRED = ("format", "version", *_HSMM_ARRAYS, "dmax", "hyperparameters", "met
 _SYSTEM_ARRAYS = ("systems_A", "systems_b", "systems_A_init", "systems_b_init")
 _SYSTEM_KEYS = (*_SYSTEM_ARRAYS, "systems_eps", "systems_solver")
 _SYSTEM_OPTIONAL = ("systems_goal", "systems_lyapunov", "systems_capture", "systems_step", "systems_metric",
-                    "systems_order")
+                    "systems_order", "systems_capture_arming")
 _OPTIONAL = ("mean_length", *_SYSTEM_OPTIONAL)
 _KNOWN = frozenset(_REQUIRED + _SYSTEM_KEYS + _OPTIONAL)
 _BANK_KEYS = (*_SYSTEM_KEYS, *_SYSTEM_OPTIONAL)
@@ -244,6 +246,8 @@ def _system_entries(systems, label: str) -> dict[str, np.ndarray]:
         out["systems_lyapunov"] = _float_array(f"{label}.lyapunov", systems.lyapunov, ndim=2)
     if systems.capture_radius:
         out["systems_capture"] = _float_array(f"{label}.capture_radius", systems.capture_radius, ndim=0)
+    if systems.capture_arming:
+        out["systems_capture_arming"] = _int_scalar(f"{label}.capture_arming", 1)
     if systems.step is not None:
         out["systems_step"] = _float_array(f"{label}.step", systems.step, ndim=0)
     if systems.metric is not None:
@@ -513,7 +517,7 @@ def _check_shapes(arrays) -> None:
                 "duration_vars": (k,), "systems_A": (k, d, d), "systems_b": (k, d),
                 "systems_A_init": (k, d, d), "systems_b_init": (k, d), "systems_goal": (d,),
                 "systems_lyapunov": (d, d), "systems_capture": (), "systems_step": (),
-                "systems_metric": (d, d), "systems_order": ()}
+                "systems_metric": (d, d), "systems_order": (), "systems_capture_arming": ()}
     bad = [f"{name} has shape {arrays[name].shape}, expected {shape}"
            for name, shape in expected.items() if name in arrays and arrays[name].shape != shape]
     if bad:
@@ -605,6 +609,7 @@ def _load_systems(entries, arrays) -> LinearSystems:
     metric_used = P if P is not None else M
     if capture < 0:
         raise _Invalid(f"systems_capture must be >= 0, got {capture!r}")
+    arming = _load_arming(entries, capture)
     if step is not None and not (step > 0 and step * eps < 1):
         raise _Invalid(f"systems_step must be > 0 with step * eps < 1, got {step!r}")
     lam = contraction_rates(A, metric_used)
@@ -628,7 +633,20 @@ def _load_systems(entries, arrays) -> LinearSystems:
     return LinearSystems(A=A.copy(), b=b.copy(), A_init=arrays["systems_A_init"].copy(),
                          b_init=arrays["systems_b_init"].copy(), eps=eps, solver=solver,
                          goal=None if goal is None else goal.copy(), lyapunov=None if P is None else P.copy(),
-                         capture_radius=capture, step=step, metric=None if M is None else M.copy(), order=order)
+                         capture_radius=capture, step=step, metric=None if M is None else M.copy(), order=order,
+                         capture_arming=arming)
+
+
+def _load_arming(entries, capture: float) -> bool:
+    """systems_capture_arming (false when absent): 0 or 1, and 1 only with a capture to arm."""
+    if "systems_capture_arming" not in entries:
+        return False
+    value = int(_scalar(entries, "systems_capture_arming", "iu", "an integer"))
+    if value not in (0, 1):
+        raise _Invalid(f"systems_capture_arming must be 0 or 1, got {value}")
+    if value and not capture:
+        raise _Invalid("systems_capture_arming needs systems_capture (there is no capture to arm)")
+    return bool(value)
 
 
 def _load_order(entries, A, b) -> int:

@@ -347,9 +347,8 @@ class Skill:
                 radius = capture * span * math.sqrt(float(np.linalg.eigvalsh(position_block)[0]))
                 systems = dataclasses.replace(systems, capture_radius=radius)
             # a movement that starts close to its goal (a closed shape) leaves before the handover
-            limit = capture_limit(systems, [x[0] for x in demos] + [start])
-            if systems.capture_radius > limit:
-                systems = dataclasses.replace(systems, capture_radius=limit)
+            if systems.capture_radius > capture_limit(systems, [x[0] for x in demos] + [start]):
+                systems = dataclasses.replace(systems, capture_arming=True)
             return systems
 
         def make(kind):
@@ -477,7 +476,9 @@ class Skill:
         one of the ``hold`` intervals (first, last), inclusive, moves to
         ``x_{n+1} = x_n + dt * f(x_n, h_n)``. X[n-1] = x_n and H[n-1] = h_n, as the Drake
         diagram weighter -> bank -> :class:`~hsmm_drake.systems.point_plant.KinematicPointPlant`
-        logs them. The weighting never learns of the hold.
+        logs them. The weighting never learns of the hold. An arming capture
+        (``LinearSystems.capture_arming``) acts from the first step at which the state has been
+        twice its radius from the goal, as the Drake bank's latch does.
 
         Args:
             weighting: a mechanism name or a :class:`~hsmm_drake.weighting.Weighting`.
@@ -509,12 +510,14 @@ class Skill:
         X, H = np.empty((n_steps, D)), np.empty((n_steps, self.n_states))
         into, dt, f = systems.velocity_into, self.dt, np.empty(systems.n_dims)
         goal, M = systems.goal, systems.contraction_metric
+        armed = False                               # the capture's (LinearSystems.capture_arming)
         for n in range(n_steps):
             if not math.isfinite(x.sum()):
                 w.check_position(x)                 # names the problem
             w._state, h = w.advance(w._state, x)    # Weighting.step without re-checking the shape
             X[n], H[n] = x[:D], h
-            if settled > 0.0:
+            armed = armed or systems.arms_at(x)
+            if settled > 0.0 and armed:
                 e = x - goal
                 if float(e @ (e if M is None else M @ e)) <= settled * settled:
                     return X[:n + 1], H[:n + 1]
@@ -522,10 +525,10 @@ class Skill:
                 if self.order == 2:
                     x[D:] = 0.0               # held still: no velocity
             elif self.order == 1:
-                into(x, h, f)
+                into(x, h, f, armed)
                 x = x + dt * f
             else:                             # (x, v) <- (x + dt v, v + dt a), as the point plant
-                into(x, h, f)
+                into(x, h, f, armed)
                 x = x.copy()                  # a new array: a weighting may keep the last one
                 x[:D] += dt * x[D:]
                 x[D:] += dt * f[D:]
@@ -563,10 +566,10 @@ class Skill:
         to 2 T // 3), each for ``horizon`` times the movement's length; a rollout arrives when it
         ends within ``tolerance`` of the span (the diagonal of the bounding box of the skill's
         demonstrations, all of them even when ``demos`` is a few) from the goal. A rollout
-        without a hold stops early once it is inside half the capture ball and close enough in
-        the systems' metric that it cannot leave the tolerance again. Returns ``arrived`` and
-        ``of`` (counts) and ``worst``, the largest distance over the span where a rollout
-        stopped. Stops at the first rollout that does not arrive (``arrived`` is then a lower
+        without a hold stops early once the capture is armed and it is inside half the capture
+        ball and close enough in the systems' metric that it cannot leave the tolerance again.
+        Returns ``arrived`` and ``of`` (counts) and ``worst``, the largest distance over the span
+        where a rollout stopped. Stops at the first rollout that does not arrive (``arrived`` is then a lower
         bound)."""
         demos = self.demos if demos is None else demos
         if not demos:
@@ -668,7 +671,8 @@ class Skill:
         builder = DiagramBuilder()
         weighter = builder.AddNamedSystem("weighter", HsmmWeighter(self.weighting(weighting),
                                                                    period or self.dt, sampled=sampled))
-        bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(self.systems_for(weighting)))
+        bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(self.systems_for(weighting),
+                                                                                 period or self.dt))
         builder.Connect(weighter.GetOutputPort("weights"), bank.GetInputPort("weights"))
         if self.order == 1:
             builder.ExportInput(weighter.GetInputPort("position"), "position")

@@ -169,9 +169,9 @@ def _nearly_closed_circle(n_demos=4, n=100, gap=0.01, seed=0):
 
 def test_a_closed_shape_that_starts_near_its_goal_is_not_held_there():
     """The handover to the last system must not catch a movement at its start: with the start
-    inside the usual capture radius, every mechanism stayed put. The capture radius is now at most
-    half the metric distance of the nearest start, so every mechanism travels the circle; one
-    that cannot tell the end from the start (GMM) is never given systems that stay put instead."""
+    inside the usual capture radius, every mechanism stayed put. A capture wider than half the
+    metric distance of the nearest start now arms (it acts once the point has been twice its
+    radius from the goal), so every mechanism travels the circle."""
     from hsmm_drake.banks import capture_limit
 
     demos, dt = _nearly_closed_circle()
@@ -180,10 +180,71 @@ def test_a_closed_shape_that_starts_near_its_goal_is_not_held_there():
     starts = [x[0] for x in demos] + [skill.start]
     for name in ("time", "gmm", "hmm", "hsmm", "thsmm"):
         systems = skill.systems_for(name)
-        assert systems.capture_radius <= capture_limit(systems, starts) * (1 + 1e-12)
+        assert systems.capture_arming or systems.capture_radius <= capture_limit(systems, starts) * (1 + 1e-12)
         assert skill.reproduction_check((name,))["travel_ratio"] >= 0.6, name
+    assert skill.systems.capture_arming
     for name in ("time", "thsmm"):
         assert skill.reproduction_check((name,))["rmse"] < 0.1 * span(demos), name
+
+
+@pytest.fixture(scope="module")
+def closed_circle():
+    """Circles that end 0.3 % of a turn short of their start (0.6 % of the span from it)."""
+    demos, dt = _nearly_closed_circle(gap=0.003)
+    return demos, Skill.fit(demos, dt, 6, order=2)
+
+
+def test_gmm_arrives_on_a_closed_shape_once_the_capture_arms(closed_circle):
+    """GMM cannot tell a closed shape's end from its start: both at rest, nearly at the goal. A
+    capture that acts from the start either holds the point at its start (the usual radius) or,
+    shrunk to leave the start out, is too small to stop the point coming round again (GMM arrived
+    in 0 of 13 rollouts). The arming capture does both: every rollout travels and arrives."""
+    from hsmm_drake.banks import capture_limit
+
+    demos, skill = closed_circle
+    systems = skill.systems_for("gmm")
+    assert systems.capture_arming
+    assert systems.capture_radius > capture_limit(systems, [x[0] for x in demos] + [skill.start])
+    check = skill.arrival_check(("gmm",))
+    assert check["arrived"] == check["of"] == 13
+    assert skill.reproduction_check(("gmm",))["travel_ratio"] > 0.9
+    steps = 3 * skill.n_steps
+    free = np.zeros(steps + 1, dtype=bool)
+
+    def last_and_travel(sy):
+        """(largest distance from the goal over the last movement's length, path length), over the span"""
+        X, _ = skill._integrate(skill._filter("gmm"), skill.start.copy(), steps, free, systems=sy)
+        return (float(np.linalg.norm(X[-skill.n_steps:] - skill.goal, axis=1).max()) / span(demos),
+                float(np.sum(np.linalg.norm(np.diff(X, axis=0), axis=1))) / span(demos))
+
+    assert last_and_travel(systems)[0] < 0.01
+    assert last_and_travel(dataclasses.replace(systems, capture_arming=False))[1] < 0.05      # held at the start
+    limited = dataclasses.replace(systems, capture_arming=False,
+                                  capture_radius=capture_limit(systems, [x[0] for x in demos] + [skill.start]))
+    assert last_and_travel(limited)[0] > 0.3                                                 # comes round again
+
+
+def test_an_arming_capture_is_the_same_in_the_drake_diagram_and_in_a_model_file(closed_circle, tmp_path,
+                                                                                 monkeypatch):
+    """Rollout (compiled and Python loop) = diagram step for step with the latch (the bank's
+    discrete state), across the arming and the capture at the end, held or not; the model file
+    keeps the flag."""
+    from hsmm_drake import _rollout_kernel
+    from hsmm_drake.scenes.s_shape import reproduce
+
+    _, skill = closed_circle
+    steps = 2 * skill.n_steps
+    for name, hold in (("gmm", ()), ("hsmm", [(30, 60)])):
+        X, H = reproduce(skill, skill.weighting(name), steps, hold)
+        for compiled in (True, False):
+            monkeypatch.setattr(_rollout_kernel, "ENABLED", compiled)
+            Xn, Hn = skill.rollout(skill.weighting(name), n_steps=steps, hold=hold)
+            np.testing.assert_array_equal(Xn, X)
+            np.testing.assert_array_equal(Hn, H)
+    monkeypatch.setattr(_rollout_kernel, "ENABLED", True)
+    loaded = Skill.load(skill.save(tmp_path / "closed.npz"))
+    assert loaded.systems.capture_arming and all(sy.capture_arming for sy in loaded.banks.values())
+    np.testing.assert_array_equal(loaded.rollout("gmm", n_steps=steps)[0], skill.rollout("gmm", n_steps=steps)[0])
 
 
 def test_the_capture_limit_is_half_the_metric_distance_of_the_nearest_start():

@@ -124,3 +124,16 @@ def test_the_fit_summary_names_what_auto_chose_for_a_bank():
     assert _bank_text("gmm", {"omega": 2.0, "pinned": [3, 4]}) == "gmm (metric 2/s, pinned 3,4)"
     assert _bank_text("hmm", {"certified": True}) == "hmm (certified)"
     assert _bank_text("hsmm", {"shared_capture_factor": 2.0}) == "hsmm (the shared ones, capture x2)"
+
+
+def test_the_fit_summary_says_when_the_capture_arms():
+    from types import SimpleNamespace
+
+    from hsmm_drake.cli.fit import _arming_text
+
+    def skill(shared, banks):
+        return SimpleNamespace(systems=SimpleNamespace(capture_arming=shared),
+                               banks={k: SimpleNamespace(capture_arming=v) for k, v in banks.items()})
+
+    assert _arming_text(skill(False, {"gmm": False})) is None
+    assert _arming_text(skill(True, {"hmm": True, "gmm": True, "time": False})).endswith("(shared, gmm, hmm)")

@@ -58,6 +58,49 @@ def test_compiled_blend_equals_numpy_and_the_literal_capture_formula():
                               np.array(bad_h), np.empty(1))
 
 
+def test_an_arming_bank_captures_only_once_the_point_has_been_twice_the_radius_away():
+    """The bank's latch, stepped by hand: inside the ball from the start, the weights are used as
+    they are; once the position has been 2 r from the goal (and the periodic update has seen it),
+    the capture acts inside r as without arming; initialization clears the latch."""
+    from pydrake.systems.analysis import Simulator
+
+    rng = np.random.default_rng(5)
+    K, D, r = 3, 2, 0.5
+    goal = np.array([1.0, -1.0])
+    A = np.stack([-np.eye(D) * (k + 1) for k in range(K)])
+    b = rng.normal(size=(K, D))
+    b[-1] = -A[-1] @ goal
+    h = np.array([0.5, 0.3, 0.2])
+    plain = LinearSystemBank(A, b, goal, r)
+    bank = LinearSystemBank(A, b, goal, r, capture_arming=True, period=0.01)
+    near, far = goal + [0.1, 0.0], goal + [2.5 * r, 0.0]
+
+    def command(system, context, x):
+        system.GetInputPort("position").FixValue(context, x)
+        system.GetInputPort("weights").FixValue(context, h)
+        return system.GetOutputPort("velocity_command").Eval(context).copy()
+
+    uncaptured = sum(h[i] * (A[i] @ near + b[i]) for i in range(K))
+    simulator = Simulator(bank)
+    context = simulator.get_mutable_context()
+    bank.GetInputPort("position").FixValue(context, near)
+    bank.GetInputPort("weights").FixValue(context, h)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.05)                       # five updates inside the ball: still not armed
+    np.testing.assert_allclose(command(bank, context, near), uncaptured, rtol=1e-12)
+    np.testing.assert_allclose(command(bank, context, far), command(plain, plain.CreateDefaultContext(), far))
+    simulator.AdvanceTo(0.06)                       # an update sees the point far away: armed
+    captured = command(plain, plain.CreateDefaultContext(), near)
+    np.testing.assert_allclose(command(bank, context, near), captured, rtol=1e-12)
+    assert not np.allclose(captured, uncaptured)
+    simulator.Initialize()                          # a new run starts disarmed
+    np.testing.assert_allclose(command(bank, context, near), uncaptured, rtol=1e-12)
+    with pytest.raises(ValueError, match="needs the loop's period"):
+        LinearSystemBank(A, b, goal, r, capture_arming=True)
+    with pytest.raises(ValueError, match="capture_arming needs a capture_radius"):
+        LinearSystemBank(A, b, goal, 0.0, capture_arming=True, period=0.01)
+
+
 def test_bank_rejects_mismatched_sizes():
     with pytest.raises(ValueError, match="b must have shape \\(4, 3\\)"):
         LinearSystemBank(np.zeros((4, 3, 3)), np.zeros((4, 2)))

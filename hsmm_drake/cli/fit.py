@@ -103,10 +103,23 @@ def run(args) -> int:
     if skill.banks:
         rows = report.get("banks", {})
         say("  own systems for: " + ", ".join(_bank_text(name, rows.get(name, {})) for name in sorted(skill.banks)))
+    arming = _arming_text(skill)
+    if arming:
+        say("  " + arming)
     say(f"  durations (steps): " + ", ".join(f"{d:.1f}" for d in skill.hsmm.duration_means_))
     path = skill.save(args.output, {"source": [str(f) for f in args.files]})
     say(f"model: {path}")
     return 0
+
+
+def _arming_text(skill) -> str | None:
+    """A line when the capture of the goal arms (a movement that starts near its goal), else None."""
+    names = (["shared"] if skill.systems.capture_arming else []) + \
+        [name for name in sorted(skill.banks) if skill.banks[name].capture_arming]
+    if not names:
+        return None
+    return (f"the capture of the goal arms once the movement has left its start, which is near the goal "
+            f"({', '.join(names)})")
 
 
 def _bank_text(name: str, row: dict) -> str:

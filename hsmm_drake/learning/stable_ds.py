@@ -136,6 +136,10 @@ class LinearSystems:
             ``V = (x - goal)^T P (x - goal)``, or None (no certificate; P = I for the margin).
         capture_radius: Within this distance of ``goal`` the blend hands over to the last
             system (see :meth:`blend_weights`); 0 disables it.
+        capture_arming: True: the capture acts only once the state has been at least
+            :attr:`arming_radius` (twice the capture radius) from the goal, so a movement that
+            starts close to its own goal (a closed shape) leaves before it is handed over;
+            False: from the start.
         step: the Euler step (s) at which the discrete map ``x + step * (A_i x + b_i)``
             contracts too, ``||I + step A_i||_P <= 1 - step * eps``, or None (not required).
         metric: (D, D) the metric in which every system contracts and the capture radius is
@@ -157,6 +161,7 @@ class LinearSystems:
     step: float | None = None
     metric: np.ndarray | None = None
     order: int = 1
+    capture_arming: bool = False
 
     def __post_init__(self):
         K, D = np.shape(self.b)
@@ -170,6 +175,22 @@ class LinearSystems:
     def contraction_metric(self) -> np.ndarray | None:
         """The P every system contracts in: ``lyapunov``, else ``metric``, else None (identity)."""
         return self.lyapunov if self.lyapunov is not None else self.metric
+
+    @property
+    def arming_radius(self) -> float:
+        """The distance from the goal (in the capture's metric) the state must have reached
+        before an arming capture acts: twice the capture radius; 0 when the capture acts from
+        the start."""
+        return 2.0 * self.capture_radius if self.capture_arming else 0.0
+
+    def arms_at(self, x: np.ndarray) -> bool:
+        """Whether the state x is far enough from the goal to arm the capture
+        (:attr:`arming_radius`; always, when the capture does not arm)."""
+        r = self.arming_radius
+        if r <= 0.0:
+            return True
+        e = x - self._goal
+        return float(e @ self._metric @ e) >= r * r
 
     @property
     def n_positions(self) -> int:
@@ -198,7 +219,8 @@ class LinearSystems:
         ``(1 - s) h + s e_K`` with ``s = clip(2 (r - d) / r, 0, 1)``: unchanged beyond r, the last
         system alone within r/2. The last system contracts towards the goal, so the ball of radius
         r/2 around it is forward invariant and every trajectory that enters it arrives, whatever
-        the weighting. Convex weights stay convex, so a certificate is unaffected.
+        the weighting. Convex weights stay convex, so a certificate is unaffected. With
+        ``capture_arming`` these are the weights once the capture is armed.
         """
         r = self.capture_radius
         if r <= 0.0:
@@ -212,21 +234,24 @@ class LinearSystems:
         out[-1] += s
         return out
 
-    def velocity_into(self, x: np.ndarray, h: np.ndarray, out: np.ndarray) -> bool:
+    def velocity_into(self, x: np.ndarray, h: np.ndarray, out: np.ndarray, armed: bool = True) -> bool:
         """Writes the blended velocity at one point (x (D,), h (K,), with the capture of
-        :meth:`blend_weights`) into ``out`` (D,); returns False if x or h is not finite or a
-        weight is negative (beyond rounding). No shape checks: the per-step path, one compiled
-        kernel (``hsmm_drake._kernels.blend_velocity``).
+        :meth:`blend_weights` when ``armed``) into ``out`` (D,); returns False if x or h is not
+        finite or a weight is negative (beyond rounding). No shape checks: the per-step path, one
+        compiled kernel (``hsmm_drake._kernels.blend_velocity``).
 
         The Drake bank and :meth:`hsmm_drake.skill.Skill.rollout` both come here, so the numpy
         reproduction and the diagram agree bit for bit.
         """
-        return blend_velocity(self._rows, self.b, self._goal, self._metric, self.capture_radius, x, h, out)
+        radius = self.capture_radius if armed else 0.0
+        return blend_velocity(self._rows, self.b, self._goal, self._metric, radius, x, h, out)
 
-    def velocity_into_function(self):
+    def velocity_into_function(self, armed: bool = True):
         """:meth:`velocity_into` as a function ``f(x, h, out) -> bool`` bound to these systems
-        without a Python frame of its own (the Drake bank's per-step call)."""
-        return functools.partial(blend_velocity, self._rows, self.b, self._goal, self._metric, self.capture_radius)
+        (captured, or not when ``armed`` is False) without a Python frame of its own (the Drake
+        bank's per-step call)."""
+        radius = self.capture_radius if armed else 0.0
+        return functools.partial(blend_velocity, self._rows, self.b, self._goal, self._metric, radius)
 
     def velocity_one(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Blended velocity at one point (:meth:`velocity_into`, without the check)."""

@@ -220,7 +220,7 @@ def build_live(task: str, skill: Skill, meshcat: Meshcat, choice: WeightingChoic
     panel = builder.AddNamedSystem("controls", ControlPanel(
         meshcat, selector.labels, selector.knob_index, initial, 0.5 if lam is None else float(lam), dims=dims))
     weighter = builder.AddNamedSystem("weighter", SwitchableWeighter(selector.entries, skill.dt))
-    bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(skill.systems))
+    bank = builder.AddNamedSystem("bank", LinearSystemBank.from_systems(skill.systems, skill.dt))
     reference = reference_path(skill)
     clock = builder.AddNamedSystem("clock", TaskClock(reference, skill.dt, skill.dt,
                                                       max(1, int(round(DELAY_WINDOW / skill.dt)))))

@@ -44,7 +44,7 @@ def run_robot(task: str, config, skill, mechanism: str, options: dict, perturbat
     from ..scenes.wam import build_wam_diagram
 
     # a weighting with options drives the shared systems, a named one its own (Skill.systems_for)
-    bank = LinearSystemBank.from_systems(skill.systems if options else skill.systems_for(mechanism))
+    bank = LinearSystemBank.from_systems(skill.systems if options else skill.systems_for(mechanism), skill.dt)
     weighter = _weighter(skill, mechanism, options)
     if task == "melody":
         from ..scenes.melody import add_button_monitor, melody_scenario, melody_timing

@@ -44,7 +44,7 @@ def median_time(fn, repeats):
 def loop_seconds(skill, weights_system, n_steps):
     builder = DiagramBuilder()
     weights = builder.AddSystem(weights_system)
-    bank = builder.AddSystem(LinearSystemBank.from_systems(skill.systems))
+    bank = builder.AddSystem(LinearSystemBank.from_systems(skill.systems, skill.dt))
     plant = builder.AddSystem(KinematicPointPlant(skill.start, skill.dt))
     if weights_system.num_input_ports():
         builder.Connect(plant.get_output_port(), weights.get_input_port())
