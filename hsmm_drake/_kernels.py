@@ -23,11 +23,13 @@ except ImportError:   # pragma: no cover - exercised only without numba
 TINY = 1e-300
 NEGATIVE_WEIGHT = 1e-9
 """blend_velocity accepts weights down to -NEGATIVE_WEIGHT (rounding of a normalisation)."""
+RELEASE_FLOOR = 1e-12
+"""A release hands the last system's weight to the first system when the others hold less."""
 MAX_EXP = 700.0
 
 
 # ---- numpy versions ------------------------------------------------------------------------
-def blend_velocity_numpy(rows, b, goal, metric, radius, x, h, out):
+def blend_velocity_numpy(rows, b, goal, metric, radius, release, x, h, out):
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(h)) and h.min() >= -NEGATIVE_WEIGHT):
         out[:] = np.nan
         return False
@@ -35,8 +37,17 @@ def blend_velocity_numpy(rows, b, goal, metric, radius, x, h, out):
         d = math.sqrt(max(0.0, float((x - goal) @ metric @ (x - goal))))
         if d < radius:
             s = min(1.0, 2.0 * (radius - d) / radius)
-            h = (1.0 - s) * h
-            h[-1] += s
+            if not release:
+                h = (1.0 - s) * h
+                h[-1] += s
+            elif len(h) > 1:
+                h, last = h.copy(), h[-1]
+                rest = h[:-1].sum()
+                if rest > RELEASE_FLOOR:
+                    h[:-1] = h[:-1] * (1.0 + s * last / rest)
+                else:
+                    h[0] += s * last
+                h[-1] = (1.0 - s) * last
     out[:] = h @ ((rows @ x).reshape(b.shape) + b)
     return True
 
@@ -108,10 +119,11 @@ def hsmm_step_numpy(pred, log_b, transmat, pmf, ends_at):
 
 
 # ---- compiled loop versions -----------------------------------------------------------------
-def _blend_velocity_loops(rows, b, goal, metric, radius, x, h, out):
+def _blend_velocity_loops(rows, b, goal, metric, radius, release, x, h, out):
     """out = sum_k h'_k (A_k x + b_k), rows the (K D, D) stack of the A_k and h' the weights h
     handed over to the last system within radius of goal, distances measured in ``metric``
-    (LinearSystems.blend_weights). Returns
+    (LinearSystems.blend_weights); with ``release`` the last system's weight is handed over to
+    the others instead, in proportion to theirs (to the first when they have none). Returns
     whether x and h are finite and h >= -NEGATIVE_WEIGHT."""
     K, D = b.shape
     ok = True
@@ -128,10 +140,24 @@ def _blend_velocity_loops(rows, b, goal, metric, radius, x, h, out):
         d = math.sqrt(max(d2, 0.0))
         if d < radius:
             s = min(1.0, 2.0 * (radius - d) / radius)
+    grow, first = 0.0, 0.0
+    if release and K > 1 and s > 0.0:
+        rest = 0.0
+        for k in range(K - 1):
+            rest += h[k]
+        if rest > RELEASE_FLOOR:
+            grow = s * h[K - 1] / rest
+        else:
+            first = s * h[K - 1]
     for e in range(D):
         out[e] = 0.0
     for k in range(K):
-        w = (1.0 - s) * h[k] + (s if k == K - 1 else 0.0)
+        if not release:
+            w = (1.0 - s) * h[k] + (s if k == K - 1 else 0.0)
+        elif k == K - 1:
+            w = (1.0 - s) * h[k] if K > 1 else h[k]
+        else:
+            w = h[k] * (1.0 + grow) + (first if k == 0 else 0.0)
         for e in range(D):
             f = 0.0
             for c in range(D):

@@ -28,7 +28,7 @@ def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv
     """(X, H, steps done, state, gave_up): the loop of Skill._integrate for one filter kind; with
     ``path`` (n_steps rows) the filter reads its rows instead of integrating the systems; the
     capture acts once the state has been ``arm2`` (a squared distance in ``metric``) from the goal
-    (LinearSystems.arming_radius; 0: from the start)."""
+    (LinearSystems.arming_radius; 0: from the start), the release before."""
     Dz = z0.shape[0]
     D = Dz // order
     K = b.shape[0]
@@ -108,7 +108,7 @@ def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv
                 for e in range(D, Dz):
                     z[e] = 0.0
         else:
-            _kernels.blend_velocity(rows, b, goal, metric, radius if armed else 0.0, z, h, f)
+            _kernels.blend_velocity(rows, b, goal, metric, radius, not armed, z, h, f)
             z = z.copy()
             if order == 1:
                 for e in range(Dz):

@@ -224,6 +224,20 @@ def test_gmm_arrives_on_a_closed_shape_once_the_capture_arms(closed_circle):
     assert last_and_travel(limited)[0] > 0.3                                                 # comes round again
 
 
+def test_gmm_follows_a_shape_that_ends_exactly_at_its_start():
+    """Where the end at rest is the start, GMM's weights at the start are those at the end; the
+    last system, whose rest point is the goal, held the point there (travel 0). Until the capture
+    is armed, the release hands the last system's weight to the others near the goal, so the
+    movement leaves, comes round and is captured."""
+    demos, dt = _nearly_closed_circle(gap=0.0)
+    skill = Skill.fit(demos, dt, 6, order=2)
+    assert skill.systems_for("gmm").capture_arming
+    check = skill.reproduction_check(("gmm",))
+    assert check["travel_ratio"] > 0.9 and check["rmse"] < 0.05 * span(demos)
+    arrival = skill.arrival_check(("gmm",))
+    assert arrival["arrived"] == arrival["of"]
+
+
 def test_an_arming_capture_is_the_same_in_the_drake_diagram_and_in_a_model_file(closed_circle, tmp_path,
                                                                                  monkeypatch):
     """Rollout (compiled and Python loop) = diagram step for step with the latch (the bank's

@@ -31,37 +31,55 @@ def test_bank_output_is_the_blended_field():
     assert bank.HasDirectFeedthrough(0, 0) and bank.HasDirectFeedthrough(1, 0)
 
 
+def _literal_release(h, s):
+    """The release written out: the last weight shrinks by (1 - s), the others grow in proportion
+    to theirs by what it lost (the first takes it when they hold nothing)."""
+    K = len(h)
+    if K == 1 or s == 0.0:
+        return h
+    lost, others = s * h[-1], h[:-1].sum()
+    out = np.array(h, dtype=float)
+    out[-1] = h[-1] - lost
+    if others > 1e-12:
+        out[:-1] = h[:-1] + lost * h[:-1] / others
+    else:
+        out[0] += lost
+    return out
+
+
 def test_compiled_blend_equals_numpy_and_the_literal_capture_formula():
     """blend_velocity (numba) = blend_velocity_numpy = sum_i h'_i (A_i x + b_i), h' the weights
     handed over to the last system within the capture radius (measured in a metric M: the identity or
-    a random SPD matrix), on random cases inside and beyond it."""
+    a random SPD matrix), or with the release away from it, on random cases inside and beyond it
+    (weights on the last system alone among them)."""
     from hsmm_drake._kernels import blend_velocity, blend_velocity_numpy
     rng = np.random.default_rng(3)
-    for _ in range(200):
+    for case in range(400):
         K, D = rng.integers(1, 6), rng.integers(1, 4)
         A, b = rng.normal(size=(K, D, D)), rng.normal(size=(K, D))
         goal, radius = rng.normal(size=D), float(rng.choice([0.0, rng.uniform(0.1, 2.0)]))
-        x, h = goal + rng.normal(size=D), rng.dirichlet(np.ones(K))
+        x, h = goal + rng.normal(size=D), rng.dirichlet(np.ones(K)) if case % 7 else np.eye(K)[-1]
         G = rng.normal(size=(D, D))
         M = np.eye(D) if rng.random() < 0.5 else G @ G.T + 0.1 * np.eye(D)
         d = np.sqrt((x - goal) @ M @ (x - goal))
         s = min(1.0, max(0.0, 2 * (radius - d) / radius)) if radius else 0.0
-        blended = (1 - s) * h + s * np.eye(K)[-1]
+        release = bool(case % 2)
+        blended = _literal_release(h, s) if release else (1 - s) * h + s * np.eye(K)[-1]
         expected = sum(blended[i] * (A[i] @ x + b[i]) for i in range(K))
         for kernel in (blend_velocity, blend_velocity_numpy):
             out = np.empty(D)
-            assert kernel(A.reshape(K * D, D), b, goal, M, radius, x, h.copy(), out)
+            assert kernel(A.reshape(K * D, D), b, goal, M, radius, release, x, h.copy(), out)
             np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-12)
     for bad_x, bad_h in (([np.nan], [1.0]), ([0.0], [np.inf]), ([0.0], [-1e-6])):
         for kernel in (blend_velocity, blend_velocity_numpy):
-            assert not kernel(np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1), np.eye(1), 0.0, np.array(bad_x),
-                              np.array(bad_h), np.empty(1))
+            assert not kernel(np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1), np.eye(1), 0.0, False,
+                              np.array(bad_x), np.array(bad_h), np.empty(1))
 
 
 def test_an_arming_bank_captures_only_once_the_point_has_been_twice_the_radius_away():
-    """The bank's latch, stepped by hand: inside the ball from the start, the weights are used as
-    they are; once the position has been 2 r from the goal (and the periodic update has seen it),
-    the capture acts inside r as without arming; initialization clears the latch."""
+    """The bank's latch, stepped by hand: inside the ball from the start, the weights are released
+    from the last system; once the position has been 2 r from the goal (and the periodic update
+    has seen it), the capture acts inside r as without arming; initialization clears the latch."""
     from pydrake.systems.analysis import Simulator
 
     rng = np.random.default_rng(5)
@@ -80,7 +98,8 @@ def test_an_arming_bank_captures_only_once_the_point_has_been_twice_the_radius_a
         system.GetInputPort("weights").FixValue(context, h)
         return system.GetOutputPort("velocity_command").Eval(context).copy()
 
-    uncaptured = sum(h[i] * (A[i] @ near + b[i]) for i in range(K))
+    s = min(1.0, 2.0 * (r - 0.1) / r)
+    uncaptured = sum(_literal_release(h, s)[i] * (A[i] @ near + b[i]) for i in range(K))     # released
     simulator = Simulator(bank)
     context = simulator.get_mutable_context()
     bank.GetInputPort("position").FixValue(context, near)

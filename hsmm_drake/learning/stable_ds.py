@@ -138,8 +138,9 @@ class LinearSystems:
             system (see :meth:`blend_weights`); 0 disables it.
         capture_arming: True: the capture acts only once the state has been at least
             :attr:`arming_radius` (twice the capture radius) from the goal, so a movement that
-            starts close to its own goal (a closed shape) leaves before it is handed over;
-            False: from the start.
+            starts close to its own goal (a closed shape) leaves before it is handed over
+            (and is released from the last system until then, :meth:`velocity_into`); False:
+            from the start.
         step: the Euler step (s) at which the discrete map ``x + step * (A_i x + b_i)``
             contracts too, ``||I + step A_i||_P <= 1 - step * eps``, or None (not required).
         metric: (D, D) the metric in which every system contracts and the capture radius is
@@ -236,22 +237,27 @@ class LinearSystems:
 
     def velocity_into(self, x: np.ndarray, h: np.ndarray, out: np.ndarray, armed: bool = True) -> bool:
         """Writes the blended velocity at one point (x (D,), h (K,), with the capture of
-        :meth:`blend_weights` when ``armed``) into ``out`` (D,); returns False if x or h is not
-        finite or a weight is negative (beyond rounding). No shape checks: the per-step path, one
-        compiled kernel (``hsmm_drake._kernels.blend_velocity``).
+        :meth:`blend_weights` when ``armed``, else the release) into ``out`` (D,); returns False if
+        x or h is not finite or a weight is negative (beyond rounding). No shape checks: the
+        per-step path, one compiled kernel (``hsmm_drake._kernels.blend_velocity``).
+
+        The release is the capture's mirror before an arming capture is armed: within the radius
+        the last system's weight goes to the others, in proportion to theirs (to the first when
+        they have none), ``s`` as in :meth:`blend_weights`; a movement that starts at its goal is
+        not held there by the system that ends it.
 
         The Drake bank and :meth:`hsmm_drake.skill.Skill.rollout` both come here, so the numpy
         reproduction and the diagram agree bit for bit.
         """
-        radius = self.capture_radius if armed else 0.0
-        return blend_velocity(self._rows, self.b, self._goal, self._metric, radius, x, h, out)
+        return blend_velocity(self._rows, self.b, self._goal, self._metric, self.capture_radius, not armed,
+                              x, h, out)
 
     def velocity_into_function(self, armed: bool = True):
         """:meth:`velocity_into` as a function ``f(x, h, out) -> bool`` bound to these systems
-        (captured, or not when ``armed`` is False) without a Python frame of its own (the Drake
-        bank's per-step call)."""
-        radius = self.capture_radius if armed else 0.0
-        return functools.partial(blend_velocity, self._rows, self.b, self._goal, self._metric, radius)
+        (captured, or released when ``armed`` is False) without a Python frame of its own (the
+        Drake bank's per-step call)."""
+        return functools.partial(blend_velocity, self._rows, self.b, self._goal, self._metric, self.capture_radius,
+                                 not armed)
 
     def velocity_one(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Blended velocity at one point (:meth:`velocity_into`, without the check)."""

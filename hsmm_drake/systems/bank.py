@@ -16,10 +16,10 @@ class LinearSystemBank(LeafSystem):
     (:meth:`~hsmm_drake.learning.stable_ds.LinearSystems.blend_weights`); the field is evaluated
     by :meth:`~hsmm_drake.learning.stable_ds.LinearSystems.velocity_into`, as a numpy rollout does.
     With ``capture_arming`` the capture acts only once the position has been twice the radius
-    from the goal: one discrete state (1: armed), cleared at initialization and set by a periodic
-    update every ``period`` seconds (the loop's, as the weighter's), which the output reads
-    together with the current position, as :meth:`~hsmm_drake.skill.Skill.rollout` arms at step n
-    from x_n.
+    from the goal, and the release before it: one discrete state (1: armed), cleared at
+    initialization and set by a periodic update every ``period`` seconds (the loop's, as the
+    weighter's), which the output reads together with the current position, as
+    :meth:`~hsmm_drake.skill.Skill.rollout` arms at step n from x_n.
 
     Input ports ``position`` (D) and ``weights`` (K); output port ``velocity_command`` (D), with
     direct feedthrough from both inputs.
