@@ -52,6 +52,11 @@ def blend_velocity_numpy(rows, b, goal, metric, radius, release, x, h, out):
     return True
 
 
+def metric_distance2_numpy(x, goal, metric):
+    e = x - goal
+    return float(e @ metric @ e)
+
+
 def log_gauss_numpy(x, means, chol_inv, log_norm):
     z = np.matmul(chol_inv, (x - means)[:, :, None])
     return log_norm - 0.5 * (z * z).sum(axis=(1, 2))
@@ -164,6 +169,16 @@ def _blend_velocity_loops(rows, b, goal, metric, radius, release, x, h, out):
                 f += rows[k * D + e, c] * x[c]
             out[e] += w * (f + b[k, e])
     return ok
+
+
+def _metric_distance2_loops(x, goal, metric):
+    """(x - goal)^T metric (x - goal): whether an arming capture is armed (the rollout's loop and
+    the Drake bank both ask here, so they agree bit for bit)."""
+    q = 0.0
+    for a in range(x.shape[0]):
+        for c in range(x.shape[0]):
+            q += (x[a] - goal[a]) * metric[a, c] * (x[c] - goal[c])
+    return q
 
 
 def _log_gauss_loops(x, means, chol_inv, log_norm):
@@ -303,6 +318,7 @@ if HAVE_NUMBA:
     softmax = njit(cache=True)(_softmax_loops)
     _hsmm_step_compiled = njit(cache=True)(_hsmm_step_loops)
     blend_velocity = njit(cache=True)(_blend_velocity_loops)
+    metric_distance2 = njit(cache=True)(_metric_distance2_loops)
     _NO_OBS = np.zeros(1)
 
     def hsmm_step(pred, log_b, transmat, pmf, ends_at):
@@ -312,7 +328,7 @@ if HAVE_NUMBA:
 else:   # pragma: no cover
     log_gauss, hsmm_step = log_gauss_numpy, hsmm_step_numpy
     hmm_advance, softmax = hmm_advance_numpy, softmax_numpy
-    blend_velocity = blend_velocity_numpy
+    blend_velocity, metric_distance2 = blend_velocity_numpy, metric_distance2_numpy
 
 
 # ---- EM forward-backward kernels (HSMM segments, HMM states): exact for any finite log-density ----

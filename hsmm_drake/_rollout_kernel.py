@@ -90,11 +90,7 @@ def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv
         if replay:
             continue
         if not armed:
-            q = 0.0
-            for a in range(Dz):
-                for c in range(Dz):
-                    q += (z[a] - goal[a]) * metric[a, c] * (z[c] - goal[c])
-            armed = q >= arm2
+            armed = _kernels.metric_distance2(z, goal, metric) >= arm2
         if settled2 > 0.0 and armed:
             q = 0.0
             for a in range(Dz):
@@ -182,7 +178,7 @@ def rollout(weighting, z0, n_steps: int, held, settled: float, systems, order: i
         np.ascontiguousarray(pmf, dtype=float), bool(ends_at), np.ascontiguousarray(weighting._state, dtype=float),
         np.ascontiguousarray(centres, dtype=float), np.ascontiguousarray(sigma, dtype=float),
         float(safe[0]), float(safe[1]), systems._rows, systems.b, systems._goal, systems._metric,
-        float(systems.capture_radius), float(systems.arming_radius) ** 2,
+        float(systems.capture_radius), float(systems.arming_radius) * float(systems.arming_radius),
         np.ascontiguousarray(np.eye(Dz) if M is None else M, dtype=float),
         np.ascontiguousarray(goal, dtype=float), np.zeros((0, z0.shape[0])) if path is None else path)
     if gave_up:

@@ -76,6 +76,17 @@ def test_compiled_blend_equals_numpy_and_the_literal_capture_formula():
                               np.array(bad_x), np.array(bad_h), np.empty(1))
 
 
+def test_the_arming_distance_is_the_metric_distance():
+    from hsmm_drake._kernels import metric_distance2, metric_distance2_numpy
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        D = int(rng.integers(1, 5))
+        G = rng.normal(size=(D, D))
+        M, x, g = G @ G.T + 0.1 * np.eye(D), rng.normal(size=D), rng.normal(size=D)
+        for kernel in (metric_distance2, metric_distance2_numpy):
+            assert kernel(x, g, M) == pytest.approx((x - g) @ M @ (x - g), rel=1e-12)
+
+
 def test_an_arming_bank_captures_only_once_the_point_has_been_twice_the_radius_away():
     """The bank's latch, stepped by hand: inside the ball from the start, the weights are released
     from the last system; once the position has been 2 r from the goal (and the periodic update

@@ -67,7 +67,7 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from .._kernels import blend_velocity
+from .._kernels import blend_velocity, metric_distance2
 
 __all__ = [
     "FORMULATIONS",
@@ -188,10 +188,7 @@ class LinearSystems:
         """Whether the state x is far enough from the goal to arm the capture
         (:attr:`arming_radius`; always, when the capture does not arm)."""
         r = self.arming_radius
-        if r <= 0.0:
-            return True
-        e = x - self._goal
-        return float(e @ self._metric @ e) >= r * r
+        return r <= 0.0 or metric_distance2(x, self._goal, self._metric) >= r * r
 
     @property
     def n_positions(self) -> int:
