@@ -172,8 +172,8 @@ def _blend_velocity_loops(rows, b, goal, metric, radius, release, x, h, out):
 
 
 def _metric_distance2_loops(x, goal, metric):
-    """(x - goal)^T metric (x - goal): whether an arming capture is armed (the rollout's loop and
-    the Drake bank both ask here, so they agree bit for bit)."""
+    """(x - goal)^T metric (x - goal): whether an arming capture is armed (the rollout's loops and
+    the Drake bank all ask here, so they agree bit for bit) and whether a rollout has settled."""
     q = 0.0
     for a in range(x.shape[0]):
         for c in range(x.shape[0]):

@@ -92,11 +92,7 @@ def _rollout_loops(kind, z0, n_steps, held, settled2, order, dt, means, chol_inv
         if not armed:
             armed = _kernels.metric_distance2(z, goal, metric) >= arm2
         if settled2 > 0.0 and armed:
-            q = 0.0
-            for a in range(Dz):
-                for c in range(Dz):
-                    q += (z[a] - stop_goal[a]) * stop_metric[a, c] * (z[c] - stop_goal[c])
-            if q <= settled2:
+            if _kernels.metric_distance2(z, stop_goal, stop_metric) <= settled2:
                 return X[:n + 1], H[:n + 1], n + 1, state, False
         if held[n + 1]:
             if order == 2:

@@ -569,8 +569,8 @@ class Skill:
         without a hold stops early once the capture is armed and it is inside half the capture
         ball and close enough in the systems' metric that it cannot leave the tolerance again.
         Returns ``arrived`` and ``of`` (counts) and ``worst``, the largest distance over the span
-        where a rollout stopped. Stops at the first rollout that does not arrive (``arrived`` is then a lower
-        bound)."""
+        where a rollout stopped. Stops at the first rollout that does not arrive (``arrived`` is
+        then a lower bound)."""
         demos = self.demos if demos is None else demos
         if not demos:
             raise ValueError("the skill keeps no demonstrations (it was loaded from a file)")

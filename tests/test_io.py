@@ -242,9 +242,12 @@ CORRUPTIONS = {
     "hyperparameter value": (dict(hyperparameters=np.array(
         '{"dmax": null, "left_to_right": true, "reg": -1, "reg_scale": null, "min_duration_var": 0.5, "right_censored": false, '
         '"n_iter": 10, "tol": 0.001, "params": "stmcd", "init_params": "stmcd"}')), r"reg must be a finite number"),
-    "arming not 0 or 1": (dict(systems_capture_arming=np.array(2)), r"systems_capture_arming must be 0 or 1"),
-    "arming not an int": (dict(systems_capture_arming=np.array(1.0)), r"systems_capture_arming must be an integer"),
-    "arming without capture": (dict(systems_capture_arming=np.array(1)), r"systems_capture_arming needs systems_capture"),
+    "arming not 0 or 1": (dict(systems_capture_arming=np.array(2)),
+                          r"systems_capture_arming must be 0 or 1"),
+    "arming not an int": (dict(systems_capture_arming=np.array(1.0)),
+                          r"systems_capture_arming must be an integer"),
+    "arming without capture": (dict(systems_capture_arming=np.array(1)),
+                               r"systems_capture_arming needs systems_capture"),
     "hyperparameter missing": (dict(hyperparameters=np.array('{"dmax": null}')), r"hyperparameters: missing left_to_right, reg"),
 }
 
