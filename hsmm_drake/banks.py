@@ -203,12 +203,15 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
             own_at(index)
         best = _first_arriving(skill, candidates, travel_needed, demos)
     lowest = min(c.rmse for c in candidates)
-    if best is None and not skill.systems.certified:
-        best = _pinned_arriving(skill, name, fit_bank, weights, [c for c in candidates if c.kind == "own"],
-                                travel_needed, demos, candidates)
-        if best is not None:
-            # like a certificate, the pins' price: beyond tolerance squared, another K may do better
-            row["pinned"], row["costly"] = sorted(best.pins), best.rmse > tolerance ** 2 * lowest
+    # none arrives, or only systems far less accurate than the best: pin the best banks' traps
+    if (best is None or best.rmse > tolerance ** 2 * lowest) and not skill.systems.certified:
+        pinned = _pinned_arriving(skill, name, fit_bank, weights, [c for c in candidates if c.kind == "own"],
+                                  travel_needed, demos, candidates)
+        if pinned is not None and (best is None or pinned.rmse < best.rmse):
+            # like a certificate, the pins' price where nothing else arrives: beyond tolerance
+            # squared, another K may do better (where something did, the pins only improve on it)
+            row["pinned"], row["costly"] = sorted(pinned.pins), best is None and pinned.rmse > tolerance ** 2 * lowest
+            best = pinned
     own = [c for c in candidates if c.kind == "own"]
     if own:
         row["rmse_own"] = min(c.rmse for c in own)

@@ -402,3 +402,39 @@ def test_the_state_that_follows_is_the_next_one_occupied():
     shuffled = dataclasses.replace(skill, time_centres=np.array([5.0, 40.0, 20.0, 60.0]))
     assert successors(shuffled).tolist() == [2, 3, 1, 3]
     assert successors(dataclasses.replace(skill, time_centres=None)).tolist() == [1, 2, 3, 3]
+
+
+def test_where_only_far_less_accurate_systems_arrive_the_traps_of_the_best_bank_are_pinned(monkeypatch):
+    """Where the own banks trap the point and only the shared systems arrive, but reproduce far
+    worse (as GMM from displaced starts on the seed-1 Z of tests/benchmarks/_letters.py: 2.3
+    times the best bank's error), the best banks are refitted with their traps pinned and the
+    pinned bank is kept: it is more accurate, and it is no costly fallback (something arrived)."""
+    from hsmm_drake.banks import trapping_systems
+
+    check, reproduce = Skill.arrival_check, Skill.reproduction_check
+
+    def is_shared(skill):
+        return np.array_equal(skill.systems_for("gmm").A, skill.systems.A)
+
+    def arrival_check(self, mechanisms=("gmm", "hmm"), **options):
+        if "gmm" in mechanisms and is_shared(self):
+            return {"arrived": 1, "of": 1, "worst": 0.0}          # the shared systems arrive
+        if "gmm" in mechanisms and trapping_systems(self, self.systems_for("gmm")):
+            return {"arrived": 0, "of": 1, "worst": 0.5}          # rests at a trapping system
+        return check(self, mechanisms, **options)
+
+    def reproduction_check(self, mechanisms=("gmm",), **options):
+        out = dict(reproduce(self, mechanisms, **options))
+        if mechanisms == ("gmm",) and is_shared(self):
+            out["rmse"] *= 10.0                                   # the shared systems: far less accurate
+        return out
+
+    monkeypatch.setattr(Skill, "arrival_check", arrival_check)
+    monkeypatch.setattr(Skill, "reproduction_check", reproduction_check)
+    demos, dt = make_shape("stem", n_demos=4, n_samples=100, dt=0.02)
+    skill = Skill.fit(demos, dt, 6, stability="via_points", velocity_spread=3.0)
+    row = skill.fit_report["banks"]["gmm"]
+    assert row["arrives"] and row["kept"] and row["pinned"] and not row["costly"]
+    assert row["rmse"] < row["rmse_shared"]
+    assert trapping_systems(skill, skill.banks["gmm"]) == []
+    assert skill.fit_report.get("costly_fallbacks", []) == []
