@@ -47,6 +47,10 @@ Stability formulations (``stability=``):
     ``auto_tolerance`` squared.
     With ``n_states="auto"``, when neither arrives, the search's other candidates within
     ``auto_tolerance`` of its best score are tried, best first, and the first that arrives is kept.
+    The search ranks with a looser EM and one metric: where the skill learned in full reproduces
+    far worse than the search measured under some mechanism (beyond ``auto_tolerance``
+    squared), the next two candidates are learned in full too and the one that arrives with the
+    lowest mean error is kept (:func:`_confirmed_choice`).
     Measured on the 30 LASA shapes (tests/benchmarks/bench_lasa.py), this keeps the certificate
     wherever it costs little accuracy and gives it up where the data move away from the goal.
 
@@ -403,6 +407,9 @@ class Skill:
             # with certified systems that reproduce far worse): another K of the search may
             skill = _arriving_alternative(cls, demos, dt, skill, auto_tolerance,
                                           dict(fit_options, auto_tolerance=auto_tolerance, banks=banks))
+        if "n_states_table" in report and banks == "auto" and CONFIRM_CANDIDATES:
+            skill = _confirmed_choice(cls, demos, dt, skill, auto_tolerance,
+                                      dict(fit_options, auto_tolerance=auto_tolerance, banks=banks))
         skill.fit_report["seconds"] = time.perf_counter() - t0
         return skill
 
@@ -818,8 +825,9 @@ def _states_by_reproduction(cls, demos, dt, candidates, options, with_banks: boo
             queue = []                            # a fallback: the first that fits is kept
         if options["order"] == 2 and options.get("omega") is None:
             options = dict(options, omega=skill.fit_report["omega"])   # one metric for every candidate
-        rmse = _search_score(skill, scored)
-        table.append({"n_states": k, "rmse": rmse})
+        scores = _search_scores(skill, scored)
+        rmse = float(np.mean(list(scores.values())))
+        table.append({"n_states": k, "rmse": rmse, "scores": scores})
         improved = best is None or rmse < (1.0 - AUTO_IMPROVEMENT) * best[1]
         if best is None or rmse < best[1]:
             learned = skill.hsmm                  # the weightings' copy: EM's own model is the unspread one
@@ -856,18 +864,75 @@ def _check_banks(banks):
     raise ValueError(f"banks must be one of {', '.join(BANKS)} or a tuple of mechanism names, got {banks!r}")
 
 
-def _search_score(skill, demos) -> float:
-    """A candidate's score: the mean over ``AUTO_STATE_MECHANISMS`` of the time-aligned RMSE of
-    the rollouts from the starts of ``demos``, each mechanism with the better of its own
-    systems and the shared ones (what ``banks="auto"`` would choose between)."""
+def _search_scores(skill, demos) -> dict:
+    """A candidate's scores: per mechanism of ``AUTO_STATE_MECHANISMS``, the time-aligned RMSE of
+    the rollouts from the starts of ``demos`` with the better of its own systems and the shared
+    ones (what ``banks="auto"`` would choose between). The candidate's score is their mean."""
     shared = dataclasses.replace(skill, banks={}) if skill.banks else skill
-    scores = []
+    scores = {}
     for name in AUTO_STATE_MECHANISMS:
         rmse = shared.reproduction_check((name,), demos=demos)["rmse"]
         if name in skill.banks:
             rmse = min(rmse, skill.reproduction_check((name,), demos=demos)["rmse"])
-        scores.append(rmse)
-    return float(np.mean(scores))
+        scores[name] = rmse
+    return scores
+
+
+CONFIRM_CANDIDATES = 2
+"""How many other candidates of the search are learned in full when the skill of the chosen K
+reproduces far worse than the search measured it (:func:`_confirmed_choice`)."""
+
+
+def _final_scores(skill) -> dict | None:
+    """Per mechanism, the RMSE of the systems the skill's mechanism drives, as ``banks="auto"``
+    measured it (on the search's demonstrations); None without that report."""
+    rows = skill.fit_report.get("banks", {})
+    if not all(name in rows and "rmse" in rows[name] for name in AUTO_STATE_MECHANISMS):
+        return None
+    return {name: rows[name]["rmse"] for name in AUTO_STATE_MECHANISMS}
+
+
+def _confirmed_choice(cls, demos, dt, skill, tolerance, options) -> "Skill":
+    """The search ranks the candidates with a looser EM and the systems of one metric; the skill
+    learned in full at the chosen K can reproduce far worse under a mechanism (a bifurcation: GMM
+    takes a different branch of a retraced stroke). Where a mechanism's RMSE exceeds ``tolerance``
+    squared times what the search measured for it at that K, the next :data:`CONFIRM_CANDIDATES`
+    candidates of the search not yet learned in full (best score first) are, and the skill that
+    arrives with the lowest mean RMSE over the mechanisms is kept. The report says what was
+    compared (``n_states_confirmed``)."""
+    table = skill.fit_report["n_states_table"]
+    final = _final_scores(skill)
+    searched = next((row for row in table if row["n_states"] == skill.n_states and "scores" in row), None)
+    if final is None or searched is None:
+        return skill
+    worse = [name for name in final if final[name] > tolerance ** 2 * searched["scores"][name]]
+    if not worse:
+        return skill
+    learned = {skill.n_states, skill.fit_report.get("n_states_searched")} | {
+        row["n_states"] for row in skill.fit_report.get("n_states_for_arrival", [])}
+    others = sorted((row for row in table if "rmse" in row and row["n_states"] not in learned),
+                    key=lambda row: row["rmse"])[:CONFIRM_CANDIDATES]
+    best, best_score = skill, float(np.mean(list(final.values())))
+    compared = [{"n_states": skill.n_states, "rmse": best_score, "worse": worse}]
+    for row in others:
+        try:
+            other = cls.fit(demos, dt, row["n_states"], stability="auto", **options)
+        except (ValueError, StableFitError) as err:
+            compared.append({"n_states": row["n_states"], "error": str(err)[:200]})
+            continue
+        scores = _final_scores(other)
+        arrives = _arrives(other.fit_report, other.stability)
+        score = np.inf if scores is None else float(np.mean(list(scores.values())))
+        compared.append({"n_states": row["n_states"], "rmse": score, "arrives": arrives})
+        if arrives and score < best_score:
+            best, best_score = other, score
+    if best is not skill:
+        carried = {key: skill.fit_report[key] for key in ("n_states_table", "n_states_for_arrival", "n_states_searched")
+                   if key in skill.fit_report}
+        best.fit_report.update(carried)
+        best.fit_report.setdefault("n_states_searched", skill.n_states)
+    best.fit_report["n_states_confirmed"] = compared
+    return best
 
 
 def _arriving_alternative(cls, demos, dt, skill, tolerance, options) -> "Skill":

@@ -438,3 +438,46 @@ def test_where_only_far_less_accurate_systems_arrive_the_traps_of_the_best_bank_
     assert row["rmse"] < row["rmse_shared"]
     assert trapping_systems(skill, skill.banks["gmm"]) == []
     assert skill.fit_report.get("costly_fallbacks", []) == []
+
+
+def test_a_skill_far_worse_than_its_search_score_is_confirmed_against_the_next_candidates(monkeypatch):
+    """The search ranks K with a looser EM and one metric; where the skill learned in full at the
+    chosen K reproduces far worse under a mechanism than the search measured (GMM on the seed-1 E
+    of tests/benchmarks/_letters.py: 3.5 mm against 2.0), the next candidates are learned in full
+    and the one that arrives with the lowest mean RMSE is kept; where it agrees, nothing more is
+    learned."""
+    import hsmm_drake.skill as skill_module
+
+    demos, dt = make_shape("hook", n_demos=3, n_samples=60, dt=0.03)
+    searched = {4: 1.0, 5: 1.1, 6: 1.2}
+    final = {4: {"gmm": 1.0}, 5: {}, 6: {}}          # per K, mechanisms' full-fit RMSE (else 1.2)
+    fitted = []
+    real_fit = Skill.fit.__func__
+
+    def counting_fit(cls, demos, dt, n_states="auto", **kwargs):
+        if not isinstance(n_states, str) and kwargs.get("banks") == "auto":
+            fitted.append(n_states)
+        return real_fit(cls, demos, dt, n_states, **kwargs)
+
+    def search_scores(skill, demos):
+        return {name: searched[skill.n_states] for name in skill_module.AUTO_STATE_MECHANISMS}
+
+    def reproduction(self, mechanisms=("gmm",), **kwargs):
+        return {"rmse": final[self.n_states].get(mechanisms[0], 1.2), "travel_ratio": 1.0}
+
+    monkeypatch.setattr(Skill, "fit", classmethod(counting_fit))
+    monkeypatch.setattr(skill_module, "_search_scores", search_scores)
+    monkeypatch.setattr(Skill, "reproduction_check", reproduction)
+    monkeypatch.setattr(Skill, "arrival_check", lambda self, *a, **k: {"arrived": 1, "of": 1, "worst": 0.0})
+    skill = Skill.fit(demos, dt, "auto", candidates=(4, 5, 6), order=2)
+    assert skill.n_states == 4 and "n_states_confirmed" not in skill.fit_report and fitted == []
+
+    final[4]["gmm"] = 10.0                           # far beyond what the search measured (1.0)
+    final[6] = {name: 1.1 for name in skill_module.AUTO_STATE_MECHANISMS}
+    skill = Skill.fit(demos, dt, "auto", candidates=(4, 5, 6), order=2)
+    assert fitted == [5, 6] and skill.n_states == 6
+    compared = skill.fit_report["n_states_confirmed"]
+    assert [row["n_states"] for row in compared] == [4, 5, 6] and compared[0]["worse"] == ["gmm"]
+    assert compared[0]["rmse"] == pytest.approx((10.0 + 4 * 1.2) / 5)
+    assert skill.fit_report["n_states_searched"] == 4
+    assert [row["n_states"] for row in skill.fit_report["n_states_table"]] == [4, 5, 6]

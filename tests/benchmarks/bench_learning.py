@@ -45,9 +45,12 @@ def timed_fit(demos, dt, options) -> dict:
     t0 = time.perf_counter()
     skill = Skill.fit(demos, dt, **options)
     seconds = time.perf_counter() - t0
-    table = skill.fit_report.get("n_states_table", [])
+    report = skill.fit_report
+    table = report.get("n_states_table", [])
+    # the full fits beyond the searched K: for arrival, and to confirm a K the search overrated
+    extra = len(report.get("n_states_for_arrival", [])) + max(0, len(report.get("n_states_confirmed", [])) - 1)
     return {"seconds": seconds, "n_states": skill.n_states, "stability": skill.stability,
-            "candidates": [row["n_states"] for row in table]}
+            "candidates": [row["n_states"] for row in table], "extra_fits": extra}
 
 
 def main(argv=None) -> int:
@@ -67,11 +70,12 @@ def main(argv=None) -> int:
     Skill.fit(cases[0][1][:2], cases[0][2], 3)                       # warm-up: numba compiles here
     rows = []
     print(f"Skill.fit(demos, dt{''.join(f', {k}={v!r}' for k, v in options.items())}), one process")
-    print(f"{'case':22s} {'demos':>5s} {'s':>6s} {'K':>3s}  {'stability':10s} candidates")
+    print(f"{'case':22s} {'demos':>5s} {'s':>6s} {'K':>3s} {'extra':>5s}  {'stability':10s} candidates")
     for name, demos, dt in cases:
         row = dict(case=name, demos=len(demos), **timed_fit(demos, dt, options))
         rows.append(row)
-        print(f"{name:22s} {row['demos']:5d} {row['seconds']:6.2f} {row['n_states']:3d}  {row['stability']:10s} "
+        print(f"{name:22s} {row['demos']:5d} {row['seconds']:6.2f} {row['n_states']:3d} {row['extra_fits']:5d}  "
+              f"{row['stability']:10s} "
               f"{row['candidates']}", flush=True)
     own = [r["seconds"] for r in rows if r["case"].startswith("own:")]
     lasa = [r["seconds"] for r in rows if not r["case"].startswith("own:")]
