@@ -205,7 +205,7 @@ def test_no_figure_is_typed_in_the_guides():
     pages state as inputs. Each allowed literal is listed, so a typed result shows up here."""
     settings = {"1.1 s", "2 ms", "20 ms", "30 N", "5000 N/m", "40 N s/m", "0.25 s", "1 cm", "1.0-1.2 s",
                 "60 %", "80 %", "5 %", "25 %", "10 %", "1e-4 m²", "3/s", "1e-3/s", "0.6 m",
-                "20 s", "5 x", "95 %", "1 %", "0.01 s"}
+                "20 s", "5 x", "95 %", "1 %", "0.01 s", "3 s"}   # (3 s: the issue's learning target)
     unit = re.compile(r"(?<![\w.`-])\d+(?:\.\d+)?(?:-\d+(?:\.\d+)?)?(?: ?(?:mm|ms|s|%|N/m|N s/m|N|m²|x|/s|cm|m))(?![\w/])")
     typed = []
     for path in sorted((DOCS / "guides").glob("*.md")) + [DOCS / "getting-started.md", DOCS / "figures.md"]:
