@@ -922,9 +922,9 @@ def _confirmed_choice(cls, demos, dt, skill, tolerance, options) -> "Skill":
             continue
         scores = _final_scores(other)
         arrives = _arrives(other.fit_report, other.stability)
-        score = np.inf if scores is None else float(np.mean(list(scores.values())))
+        score = None if scores is None else float(np.mean(list(scores.values())))
         compared.append({"n_states": row["n_states"], "rmse": score, "arrives": arrives})
-        if arrives and score < best_score:
+        if arrives and score is not None and score < best_score:
             best, best_score = other, score
     if best is not skill:
         carried = {key: skill.fit_report[key] for key in ("n_states_table", "n_states_for_arrival", "n_states_searched")
