@@ -654,6 +654,30 @@ def _hsmm_em_loops(log_b, startprob, transmat, pmf, survivor, lo, hi, censored):
     return gamma, start, trans, dur, lh + ll, bh_ + bl_, 0
 
 
+def _hsmm_em_batch(log_b, offsets, startprob, transmat, pmf, survivor, lo, hi, censored):
+    """:func:`_hsmm_em_loops` over the sequences ``log_b[offsets[m]:offsets[m + 1]]`` of the stacked
+    (N, K) log-densities, in one call (compiled without the GIL, so that threads can share an E-step).
+
+    Returns gamma (N, K) stacked as log_b, and per sequence start (M, K), trans (M, K, K),
+    durations (M, K, dmax), the log-likelihood (M,) and the status (M,) of :func:`_hsmm_em_loops`.
+    """
+    n_seq = len(offsets) - 1
+    k = log_b.shape[1]
+    dm = pmf.shape[1]
+    gamma = np.zeros(log_b.shape)
+    start = np.zeros((n_seq, k))
+    trans = np.zeros((n_seq, k, k))
+    dur = np.zeros((n_seq, k, dm))
+    ll = np.zeros(n_seq)
+    status = np.zeros(n_seq, dtype=np.int64)
+    for m in range(n_seq):
+        a, b = offsets[m], offsets[m + 1]
+        g, st, tr, du, lh, _, code = _hsmm_em_one(log_b[a:b], startprob, transmat, pmf, survivor, lo, hi, censored)
+        gamma[a:b] = g
+        start[m], trans[m], dur[m], ll[m], status[m] = st, tr, du, lh, code
+    return gamma, start, trans, dur, ll, status
+
+
 def _hmm_em_loops(log_b, startprob, transmat):
     """E-step statistics of one sequence under an HMM, in per-step normalized log space.
 
@@ -750,7 +774,9 @@ if HAVE_NUMBA:
     _window_log_sum = njit(cache=True)(_window_log_sum)
     _mix_log = njit(cache=True)(_mix_log)
     _largest = njit(cache=True)(_largest)
-    hsmm_em_pass = njit(cache=True)(_hsmm_em_loops)
+    hsmm_em_pass = _hsmm_em_one = njit(cache=True, nogil=True)(_hsmm_em_loops)
+    hsmm_em_batch = njit(cache=True, nogil=True)(_hsmm_em_batch)
     hmm_em_pass = njit(cache=True)(_hmm_em_loops)
 else:   # pragma: no cover
-    hsmm_em_pass = hmm_em_pass = None
+    hsmm_em_pass = hmm_em_pass = hsmm_em_batch = None
+    _hsmm_em_one = _hsmm_em_loops

@@ -301,7 +301,7 @@ class Skill:
                 raise ValueError(f"n_states must be an integer or one of auto, {', '.join(CRITERIA)}, got {n_states!r}")
         hsmm = _fit_hsmm(n_states, hsmm_options, states, warm)
         velocities = [np.gradient(x, dt, axis=0) if len(x) > 1 else np.zeros_like(x) for x in states]
-        weights = [hsmm.predict_proba(x) for x in states]
+        weights = hsmm.predict_proba_all(states)
         observer = hsmm if order == 1 else spread_velocities(hsmm, velocity_spread)
         if time_kernels not in TIME_KERNELS:
             raise ValueError(f"unknown time_kernels {time_kernels!r}; valid: {', '.join(TIME_KERNELS)}")

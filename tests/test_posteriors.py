@@ -201,3 +201,62 @@ def test_the_compiled_kernel_is_used_for_gaussian_durations_and_the_lattice_othe
     assert not hsmm_module.DurationTables(holes).fast       # a zero inside the support
     if _kernels.HAVE_NUMBA:
         assert _kernels.hsmm_em_pass is not None and _kernels.hmm_em_pass is not None
+
+
+@SETTINGS
+@given(cases, st.booleans(), st.integers(1, 7))
+def test_the_threaded_batch_e_step_gives_each_sequence_the_numbers_of_a_serial_pass(case, censored, n_sequences):
+    rng, g, K, offset = draw(case)
+    pi, A = rng.dirichlet(np.ones(K)), random_transmat(rng, K, True, bool(rng.integers(2)))
+    tables = hsmm_module.DurationTables(random_pmf(rng, K, int(rng.integers(3, 12)), True))
+    sequences = [off_data(rng, g, int(rng.integers(K, 40)), offset) for _ in range(n_sequences)]
+    batch = hsmm_module.batch_statistics(sequences, g, pi, A, tables, censored)
+    assert len(batch) == n_sequences
+    for x, got in zip(sequences, batch):
+        try:
+            want = hsmm_module.forward_backward(g.log_pdf(x), pi, A, tables.pmf, censored, tables)
+        except FloatingPointError:
+            assert got is None                  # impossible: left to the caller's fallback
+            continue
+        if not _kernels.HAVE_NUMBA:
+            assert got is None
+            continue
+        for key in ("gamma", "start", "trans", "durations"):
+            assert np.array_equal(got[key], want[key]), key          # bit for bit
+        assert got["log_likelihood"] == want["log_likelihood"]
+
+
+def test_em_learns_the_same_model_on_one_thread_and_on_several(monkeypatch):
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 1, 120)[:, None]
+    demos = [np.hstack([np.sin(3 * t), np.cos(2 * t)]) + 0.02 * rng.normal(size=(120, 2)) for _ in range(5)]
+    models = {}
+    for threads in ("1", "3"):
+        monkeypatch.setenv("HSMM_DRAKE_THREADS", threads)
+        models[threads] = GaussianHSMM(4, tol=1e-3).fit(demos)
+        gammas = models[threads].predict_proba_all(demos)
+        for x, gamma in zip(demos, gammas):
+            assert np.array_equal(gamma, models[threads].predict_proba(x))
+    for name in ("means_", "covars_", "duration_means_", "duration_vars_", "transmat_"):
+        assert np.array_equal(getattr(models["1"], name), getattr(models["3"], name)), name
+    assert models["1"].n_iter_ == models["3"].n_iter_
+
+
+@pytest.mark.parametrize("value", ["0", "-2", "two"])
+def test_a_bad_thread_count_is_a_named_error(monkeypatch, value):
+    from hsmm_drake.learning import _threads
+
+    monkeypatch.setenv("HSMM_DRAKE_THREADS", value)
+    with pytest.raises(ValueError, match="HSMM_DRAKE_THREADS must be a positive integer"):
+        _threads.n_threads()
+
+
+@given(st.lists(st.integers(1, 500), min_size=1, max_size=20), st.integers(1, 6))
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+def test_chunks_are_contiguous_cover_every_item_and_are_at_most_n(sizes, n):
+    from hsmm_drake.learning import _threads
+
+    ranges = _threads.chunks(sizes, n)
+    assert 1 <= len(ranges) <= n
+    assert [i for r in ranges for i in r] == list(range(len(sizes)))
+    assert all(len(r) > 0 for r in ranges)

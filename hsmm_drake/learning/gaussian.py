@@ -98,3 +98,14 @@ class GaussianSet:
     def log_pdf_one(self, x: np.ndarray) -> np.ndarray:
         """Log-densities of one point x (D,) under every Gaussian: (K,). The per-step fast path."""
         return log_gauss(x, self.means, self._chol_inv, self._log_norm)
+
+
+def gaussians_of(model) -> GaussianSet:
+    """``GaussianSet(model.means_, model.covars_)``, kept on the model while its means and
+    covariances hold the same values (the factors are computed once per set of parameters)."""
+    cached = getattr(model, "_gaussian_cache", None)
+    if cached is not None and np.array_equal(cached[0], model.means_) and np.array_equal(cached[1], model.covars_):
+        return cached[2]
+    gaussians = GaussianSet(model.means_, model.covars_)
+    model._gaussian_cache = (gaussians.means.copy(), gaussians.covars.copy(), gaussians)
+    return gaussians

@@ -7,7 +7,7 @@ from scipy.special import logsumexp
 
 from ._checks import check_demonstrations, check_fitted, check_log_densities, check_probability_vector
 from ._em import TOL, EMEstimator, free_probabilities
-from .gaussian import GaussianSet, check_gaussians, regularized_covariance
+from .gaussian import GaussianSet, check_gaussians, gaussians_of, regularized_covariance
 from .hmm import initialize_gaussians
 
 
@@ -80,7 +80,7 @@ class GaussianMixture(EMEstimator):
     @property
     def gaussians(self) -> GaussianSet:
         check_fitted(self)
-        return GaussianSet(self.means_, self.covars_)
+        return gaussians_of(self)
 
     # -- EM -----------------------------------------------------------------------------------
     def _initialize(self, demos, k):

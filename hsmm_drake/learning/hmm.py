@@ -8,7 +8,7 @@ from .. import _kernels
 from .. import _validate
 from ._checks import check_demonstrations, check_fitted, check_log_densities, check_probability_vector, check_transmat
 from ._em import TOL, EMEstimator, free_probabilities
-from .gaussian import GaussianSet, check_gaussians, regularized_covariance
+from .gaussian import GaussianSet, check_gaussians, gaussians_of, regularized_covariance
 from .init import left_to_right_transmat, mean_bin_length, time_bin_gaussians
 
 
@@ -128,7 +128,7 @@ class GaussianHMM(EMEstimator):
     @property
     def gaussians(self) -> GaussianSet:
         check_fitted(self)
-        return GaussianSet(self.means_, self.covars_)
+        return gaussians_of(self)
 
     # -- public API ---------------------------------------------------------------------------
     def fit(self, demos) -> "GaussianHMM":

@@ -22,8 +22,9 @@ from .. import _kernels, _validate
 from ._checks import (MAX_DMAX, MAX_FILTER, check_demonstrations, check_duration_parameters, check_fitted,
                       check_log_densities, check_positive, check_probability_vector, check_transmat)
 from ._em import TOL, EMEstimator, free_probabilities
+from . import _threads
 from ._estep_numpy import forward_backward_numpy
-from .gaussian import GaussianSet, check_gaussians
+from .gaussian import GaussianSet, check_gaussians, gaussians_of
 from .hmm import GaussianHMM, initialize_gaussians_and_start, normalized_rows, update_gaussians
 from .init import left_to_right_transmat, mean_bin_length
 
@@ -104,6 +105,32 @@ def forward_backward(log_b, startprob, transmat, pmf, right_censored: bool, tabl
     return forward_backward_numpy(log_b, startprob, transmat, tables.pmf, right_censored)
 
 
+def batch_statistics(sequences, gaussians: GaussianSet, startprob, transmat, tables: DurationTables,
+                     right_censored: bool) -> list:
+    """:func:`forward_backward` of every sequence (a list of (N_m, D)) under ``gaussians``, by the
+    compiled kernel, the sequences shared among threads (:mod:`._threads`: the kernel and numpy's
+    products run without the GIL; each sequence's numbers are those of a serial run): a list of
+    their statistics, None for a sequence the kernel could not take (the caller then runs
+    :func:`forward_backward` on it), all None without the kernel."""
+    if _kernels.hsmm_em_batch is None or not tables.fast:
+        return [None] * len(sequences)
+    startprob = np.ascontiguousarray(startprob, dtype=float)
+    transmat = np.ascontiguousarray(transmat, dtype=float)
+
+    def run(indices):
+        log_b = np.vstack([check_log_densities(gaussians.log_pdf(sequences[i])) for i in indices])
+        offsets = np.concatenate([[0], np.cumsum([len(sequences[i]) for i in indices])]).astype(np.int64)
+        gamma, start, trans, dur, ll, status = _kernels.hsmm_em_batch(
+            log_b, offsets, startprob, transmat, tables.pmf, tables.survivor, tables.lo, tables.hi,
+            bool(right_censored))
+        return [None if status[m] != 0 else
+                {"gamma": gamma[offsets[m]:offsets[m + 1]], "start": start[m], "trans": trans[m],
+                 "durations": dur[m], "log_likelihood": float(ll[m])} for m in range(len(indices))]
+
+    parts = _threads.map_in_threads(run, _threads.chunks([len(x) for x in sequences], _threads.n_threads()))
+    return [s for part in parts for s in part]
+
+
 _IMPOSSIBLE = {False: "no segment can end at the last sample",
                True: "no segmentation with durations up to dmax explains every sample"}
 
@@ -179,7 +206,7 @@ class GaussianHSMM(EMEstimator):
     @property
     def gaussians(self) -> GaussianSet:
         check_fitted(self)
-        return GaussianSet(self.means_, self.covars_)
+        return gaussians_of(self)
 
     def duration_pmf(self, dmax: int | None = None, scale: float = 1.0) -> np.ndarray:
         """(K, dmax) duration probabilities; ``scale`` converts the learned steps to other steps."""
@@ -244,6 +271,15 @@ class GaussianHSMM(EMEstimator):
         check_fitted(self)
         X = check_demonstrations([X], n_dims=self.means_.shape[1])[0]
         return self._sequence_stats(self.gaussians.log_pdf(X), DurationTables(self.duration_pmf()))["gamma"]
+
+    def predict_proba_all(self, sequences) -> list[np.ndarray]:
+        """``[predict_proba(X) for X in sequences]``, the sequences shared among threads."""
+        check_fitted(self)
+        sequences = check_demonstrations(sequences, n_dims=self.means_.shape[1])
+        gaussians, tables = self.gaussians, DurationTables(self.duration_pmf())
+        batch = batch_statistics(sequences, gaussians, self.startprob_, self.transmat_, tables, self.right_censored)
+        return [(self._sequence_stats(gaussians.log_pdf(x), tables) if s is None else s)["gamma"]
+                for x, s in zip(sequences, batch)]
 
     def _free_parameters(self) -> dict:
         return {"s": free_probabilities(self.startprob_), "t": free_probabilities(self.transmat_),
@@ -317,8 +353,9 @@ class GaussianHSMM(EMEstimator):
         stats = {"start": np.zeros(k), "trans": np.zeros((k, k)), "durations": np.zeros((k, self.dmax_)),
                  "gamma": []}
         total = 0.0
-        for x in demos:
-            s = self._sequence_stats(gaussians.log_pdf(x), tables)
+        batch = batch_statistics(demos, gaussians, self.startprob_, self.transmat_, tables, self.right_censored)
+        for x, s in zip(demos, batch):
+            s = self._sequence_stats(gaussians.log_pdf(x), tables) if s is None else s
             for key in ("start", "trans", "durations"):
                 stats[key] += s[key]
             stats["gamma"].append(s["gamma"])
