@@ -29,11 +29,13 @@ from 8.2 times the DMP's, certified, to 3.7 times, pinned).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
 
 from ._rollout_kernel import weights_along
+from .learning.solve_together import run_together
 from .learning.stable_ds import StableFitError
 
 BANKS = ("auto", "per_weighting", "shared")
@@ -108,16 +110,29 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
     """
     banks, report = {}, {}
     keep_all = not isinstance(mode, str)          # a tuple of names: those keep their own, always
-    for name in mode if keep_all else BANK_MECHANISMS:
-        weights = executed_weights(skill, name, states)
-        if keep_all or mode == "per_weighting":
-            try:
-                banks[name], report[name] = fit_bank(weights, None), {"kept": True}
-            except (ValueError, StableFitError) as err:
-                report[name] = {"error": str(err)[:200], "kept": False}
-            continue
-        chosen, report[name] = _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
-                                            tolerance, name in shared_arrives, fit_certified)
+    names = mode if keep_all else BANK_MECHANISMS
+    weights = {name: executed_weights(skill, name, states) for name in names}
+    if keep_all or mode == "per_weighting":
+        for name, fitted in zip(names, run_together([functools.partial(fit_bank, weights[n], None) for n in names])):
+            if isinstance(fitted, (ValueError, StableFitError)):
+                report[name] = {"error": str(fitted)[:200], "kept": False}
+            elif isinstance(fitted, Exception):
+                raise fitted
+            else:
+                banks[name], report[name] = fitted, {"kept": True}
+        return banks, report
+    # the first frequencies each mechanism's climb tries (bracket_minimum's start), fitted together
+    grids = {name: _grid(frequencies, name) for name in names}
+    first = [(name, i) for name in names for i in bracket_starts(len(grids[name]), FREQUENCY_START)]
+    prefitted = {}
+    for (name, i), fitted in zip(first, run_together([functools.partial(fit_bank, weights[n], grids[n][i])
+                                                      for n, i in first])):
+        if isinstance(fitted, Exception) and not isinstance(fitted, (ValueError, StableFitError)):
+            raise fitted
+        prefitted.setdefault(name, {})[i] = fitted
+    for name in names:
+        chosen, report[name] = _auto_choice(skill, name, fit_bank, weights[name], demos, frequencies, min_travel,
+                                            tolerance, name in shared_arrives, fit_certified, prefitted[name])
         if chosen is not None:
             banks[name] = chosen
     return banks, report
@@ -171,22 +186,31 @@ def capture_limit(systems, starts) -> float:
     return 0.5 * nearest
 
 
+def _grid(frequencies, name) -> tuple:
+    """The metric frequencies a mechanism's own bank is fitted at (None: the shared systems')."""
+    return tuple(frequencies) if frequencies and name in FREQUENCY_MECHANISMS else (None,)
+
+
 def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel, tolerance, shared_known,
-                 fit_certified):
-    """``(systems or None for the shared ones, report row)`` of "auto" for one mechanism."""
+                 fit_certified, prefitted=None):
+    """``(systems or None for the shared ones, report row)`` of "auto" for one mechanism;
+    ``prefitted``: index -> the bank (or the error) of that frequency, fitted already."""
     row, errors = {}, []
     shared = _Candidate(skill, name, "shared", skill.systems).measure(demos)
     if shared_known:
         shared._arrives = True
     row["rmse_shared"] = shared.rmse
     candidates, fitted = [shared], {}
-    grid = tuple(frequencies) if frequencies and name in FREQUENCY_MECHANISMS else (None,)
+    grid = _grid(frequencies, name)
+    prefitted = dict(prefitted or {})
 
     def own_at(index):
         if index not in fitted:
             fitted[index] = None
             try:
-                bank = fit_bank(weights, grid[index])
+                bank = prefitted.pop(index) if index in prefitted else fit_bank(weights, grid[index])
+                if isinstance(bank, Exception):
+                    raise bank
             except (ValueError, StableFitError) as err:
                 errors.append(str(err)[:200])
             else:
@@ -310,6 +334,12 @@ def _pinned_arriving(skill, name, fit_bank, weights, own, travel_needed, demos, 
     return min(found, key=lambda c: c.rmse, default=None)
 
 
+def bracket_starts(n: int, start: int = 1) -> list[int]:
+    """The indices :func:`bracket_minimum` evaluates first, before any value is known."""
+    first = min(max(start, 0), n - 1)
+    return sorted({first, min(first + 2, n - 1)})
+
+
 def bracket_minimum(value, n: int, start: int = 1) -> int:
     """The index of the least of ``value(0) .. value(n - 1)`` for a unimodal sequence, calling
     ``value`` on few indices: from ``start`` and ``start + 2``, the bracket round the best so far
@@ -322,8 +352,7 @@ def bracket_minimum(value, n: int, start: int = 1) -> int:
             seen[i] = value(i)
         return seen[i]
 
-    first = min(max(start, 0), n - 1)
-    for index in sorted({first, min(first + 2, n - 1)}):
+    for index in bracket_starts(n, start):
         at(index)
     while True:
         best = min(seen, key=lambda i: (seen[i], i))

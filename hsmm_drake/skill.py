@@ -77,6 +77,7 @@ from .banks import BANK_MECHANISMS, BANKS, capture_limit, choose_banks
 from .learning import GaussianHSMM, select_n_states
 from .learning._em import TOL as HSMM_TOL
 from .learning.model_selection import CRITERIA
+from .learning.solve_together import run_together
 from .learning.lyapunov import estimate_lyapunov_matrix
 from .learning.second_order import fit_second_order_systems, metric_frequency, state_of
 from .learning.stable_ds import LinearSystems, StableFitError, fit_stable_linear_systems
@@ -362,7 +363,11 @@ class Skill:
         if stability != "auto":
             skill = make(stability)
         else:
-            candidates = {kind: make(kind) for kind in ("certified", "via_points")}
+            made = run_together([functools.partial(make, kind) for kind in ("certified", "via_points")])
+            for outcome in made:
+                if isinstance(outcome, Exception):
+                    raise outcome
+            candidates = dict(zip(("certified", "via_points"), made))
             checks = {kind: s.reproduction_check(demos=_spread_subset(demos, AUTO_DEMOS))
                       for kind, s in candidates.items()}
             errors = {kind: c["rmse"] for kind, c in checks.items()}

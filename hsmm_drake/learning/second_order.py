@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from .solve_together import run_together
 from .stable_ds import (
     FORMULATIONS,
     SOLVERS,
@@ -151,15 +152,17 @@ def fit_second_order_systems(states, accelerations, weights, *, omega: float | N
     if capture_radius and targets[-1] is None:
         raise ValueError("capture_radius needs the last system pinned to the goal")
     omegas = [float(omega)] if omega is not None else [f / duration for f in OMEGA_FACTORS]
+    margin = eps if terminal_eps is None else max(eps, terminal_eps)
+    fits = run_together([functools.partial(_fit_at, Zs, Ys, Hs, D, targets, w, eps, step, formulation, solver,
+                                           margin) for w in omegas])
     best = None
-    for w in omegas:
-        try:
-            fit = _fit_at(Zs, Ys, Hs, D, targets, w, eps, step, formulation, solver,
-                          eps if terminal_eps is None else max(eps, terminal_eps))
-        except StableFitError:
+    for w, fit in zip(omegas, fits):
+        if isinstance(fit, StableFitError):
             if omega is not None or w == omegas[-1] and best is None:
-                raise
+                raise fit
             continue
+        if isinstance(fit, Exception):
+            raise fit
         if best is None or fit[2] < best[2]:
             best = fit
     A, b, cost, P, A0, b0 = best

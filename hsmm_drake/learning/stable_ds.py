@@ -789,8 +789,9 @@ def _solve(prog, z: np.ndarray, z_init: np.ndarray, solver: str):
     name = drake_solver.SolverName()
     if not (drake_solver.available() and drake_solver.enabled()):
         raise StableFitError(f"solver {name} is not available/enabled in this Drake build")
-    prog.SetInitialGuess(z, z_init)
-    result = drake_solver.Solve(prog, None, options)
+    from .solve_together import solve
+
+    result = solve(drake_solver, prog, z, z_init, options)
     return result, result.get_solver_id().name() or name
 
 
