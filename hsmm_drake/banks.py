@@ -69,7 +69,7 @@ def executed_weights(skill, name: str, states) -> list[np.ndarray]:
 
 
 def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float, tolerance: float,
-                 shared_arrives=(), fit_certified=None, frequencies=()) -> tuple[dict, dict]:
+                 shared_arrives=(), fit_certified=None, frequencies=(), prefitted=None) -> tuple[dict, dict]:
     """The banks of ``skill`` (a dict name -> LinearSystems) and a report per mechanism.
 
     Args:
@@ -94,6 +94,8 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
             worse than the best candidate are ``costly``.
         fit_certified: weights -> certified LinearSystems, or None: fitted where nothing else
             arrives, and kept if they arrive.
+        prefitted: with a tuple ``mode``, name -> what ``fit_bank(weights, None)`` gave for each
+            (systems or the error), fitted already.
 
     Returns:
         ``(banks, report)``; ``report[name]`` has ``kept`` (the mechanism drives systems other
@@ -111,9 +113,13 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
     banks, report = {}, {}
     keep_all = not isinstance(mode, str)          # a tuple of names: those keep their own, always
     names = mode if keep_all else BANK_MECHANISMS
-    weights = {name: executed_weights(skill, name, states) for name in names}
     if keep_all or mode == "per_weighting":
-        for name, fitted in zip(names, run_together([functools.partial(fit_bank, weights[n], None) for n in names])):
+        if keep_all and prefitted is not None:
+            outcomes = [prefitted[name] for name in names]
+        else:
+            weights = {name: executed_weights(skill, name, states) for name in names}
+            outcomes = run_together([functools.partial(fit_bank, weights[n], None) for n in names])
+        for name, fitted in zip(names, outcomes):
             if isinstance(fitted, (ValueError, StableFitError)):
                 report[name] = {"error": str(fitted)[:200], "kept": False}
             elif isinstance(fitted, Exception):
@@ -121,6 +127,7 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
             else:
                 banks[name], report[name] = fitted, {"kept": True}
         return banks, report
+    weights = {name: executed_weights(skill, name, states) for name in names}
     # the first frequencies each mechanism's climb tries (bracket_minimum's start), fitted together
     grids = {name: _grid(frequencies, name) for name in names}
     first = [(name, i) for name in names for i in bracket_starts(len(grids[name]), FREQUENCY_START)]
@@ -130,9 +137,15 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
         if isinstance(fitted, Exception) and not isinstance(fitted, (ValueError, StableFitError)):
             raise fitted
         prefitted.setdefault(name, {})[i] = fitted
-    for name in names:
-        chosen, report[name] = _auto_choice(skill, name, fit_bank, weights[name], demos, frequencies, min_travel,
-                                            tolerance, name in shared_arrives, fit_certified, prefitted[name])
+    # each mechanism's choice on a thread of its own: they share nothing but the skill, whose
+    # rollout filters are per mechanism, so their fits' programs are solved together as they come
+    choices = run_together([functools.partial(_auto_choice, skill, name, fit_bank, weights[name], demos, frequencies,
+                                              min_travel, tolerance, name in shared_arrives, fit_certified,
+                                              prefitted[name]) for name in names])
+    for name, outcome in zip(names, choices):
+        if isinstance(outcome, Exception):
+            raise outcome
+        chosen, report[name] = outcome
         if chosen is not None:
             banks[name] = chosen
     return banks, report

@@ -73,7 +73,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _rollout_kernel
-from .banks import BANK_MECHANISMS, BANKS, capture_limit, choose_banks
+from .banks import BANK_MECHANISMS, BANKS, capture_limit, choose_banks, executed_weights
 from .learning import GaussianHSMM, select_n_states
 from .learning._em import TOL as HSMM_TOL
 from .learning.model_selection import CRITERIA
@@ -360,7 +360,19 @@ class Skill:
             return cls(observer, systems_of(kind, weights), dt, start, n_steps, form, kind, demos, order=order,
                        time_centres=timing[0], time_widths=timing[1])
 
-        if stability != "auto":
+        prefitted = None
+        if stability != "auto" and not isinstance(banks, str) and (order == 1 or omega is not None):
+            # a fixed set of own banks (the search's candidates) in a known metric: the weights
+            # they are fitted to need only the HSMM, so they are fitted with the shared systems
+            probe = cls(observer, None, dt, start, n_steps, form, stability, demos, order=order,
+                        time_centres=timing[0], time_widths=timing[1])
+            own = {name: executed_weights(probe, name, states) for name in banks}
+            made = run_together([functools.partial(make, stability)] +
+                                [functools.partial(systems_of, stability, own[name]) for name in banks])
+            if isinstance(made[0], Exception):
+                raise made[0]
+            skill, prefitted = made[0], dict(zip(banks, made[1:]))
+        elif stability != "auto":
             skill = make(stability)
         else:
             made = run_together([functools.partial(make, kind) for kind in ("certified", "via_points")])
@@ -399,7 +411,7 @@ class Skill:
             skill.banks, report["banks"] = choose_banks(
                 skill, lambda h, w, pins=None: systems_of(skill.stability, h, w, pins), states, subset, banks,
                 frequencies=[f / duration for f in BANK_OMEGA_FACTORS] if order == 2 and not fixed_omega else (),
-                min_travel=MIN_TRAVEL_RATIO, tolerance=auto_tolerance,
+                min_travel=MIN_TRAVEL_RATIO, tolerance=auto_tolerance, prefitted=prefitted,
                 shared_arrives=ARRIVAL_MECHANISMS if report.get("arrives", {}).get(skill.stability) else (),
                 fit_certified=(lambda h: systems_of("certified", h))
                 if stability == "auto" and skill.stability != "certified" else None)
