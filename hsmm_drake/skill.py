@@ -76,10 +76,10 @@ from . import _rollout_kernel
 from .banks import BANK_MECHANISMS, BANKS, capture_limit, choose_banks, executed_weights
 from .learning import GaussianHSMM, select_n_states
 from .learning._em import TOL as HSMM_TOL
-from .learning.model_selection import CRITERIA
-from .learning.solve_together import run_together
 from .learning.lyapunov import estimate_lyapunov_matrix
+from .learning.model_selection import CRITERIA
 from .learning.second_order import fit_second_order_systems, metric_frequency, state_of
+from .learning.solve_together import run_together
 from .learning.stable_ds import LinearSystems, StableFitError, fit_stable_linear_systems
 from .weighting import DEFAULT_HSMM_FORM, HSMM_FORMS, Weighting, make_weighting
 
