@@ -672,7 +672,7 @@ def _hsmm_em_batch(log_b, offsets, startprob, transmat, pmf, survivor, lo, hi, c
     status = np.zeros(n_seq, dtype=np.int64)
     for m in range(n_seq):
         a, b = offsets[m], offsets[m + 1]
-        g, st, tr, du, lh, _, code = _hsmm_em_one(log_b[a:b], startprob, transmat, pmf, survivor, lo, hi, censored)
+        g, st, tr, du, lh, _, code = hsmm_em_pass(log_b[a:b], startprob, transmat, pmf, survivor, lo, hi, censored)
         gamma[a:b] = g
         start[m], trans[m], dur[m], ll[m], status[m] = st, tr, du, lh, code
     return gamma, start, trans, dur, ll, status
@@ -774,9 +774,8 @@ if HAVE_NUMBA:
     _window_log_sum = njit(cache=True)(_window_log_sum)
     _mix_log = njit(cache=True)(_mix_log)
     _largest = njit(cache=True)(_largest)
-    hsmm_em_pass = _hsmm_em_one = njit(cache=True, nogil=True)(_hsmm_em_loops)
+    hsmm_em_pass = njit(cache=True, nogil=True)(_hsmm_em_loops)
     hsmm_em_batch = njit(cache=True, nogil=True)(_hsmm_em_batch)
     hmm_em_pass = njit(cache=True)(_hmm_em_loops)
 else:   # pragma: no cover
     hsmm_em_pass = hmm_em_pass = hsmm_em_batch = None
-    _hsmm_em_one = _hsmm_em_loops

@@ -35,9 +35,11 @@ import math
 import numpy as np
 
 from ._rollout_kernel import weights_along
-from .learning.solve_together import run_together
+from .learning.solve_together import raise_unexpected, run_together
 from .learning.stable_ds import StableFitError
 
+FIT_ERRORS = (ValueError, StableFitError)
+"""What a bank's fit may raise: that candidate is then left out."""
 BANKS = ("auto", "per_weighting", "shared")
 """``Skill.fit(banks=...)``: each mechanism's own bank where it is measured better, every
 mechanism's own bank, or the paper's one bank for all."""
@@ -119,11 +121,9 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
         else:
             weights = {name: executed_weights(skill, name, states) for name in names}
             outcomes = run_together([functools.partial(fit_bank, weights[n], None) for n in names])
-        for name, fitted in zip(names, outcomes):
-            if isinstance(fitted, (ValueError, StableFitError)):
+        for name, fitted in zip(names, raise_unexpected(outcomes, FIT_ERRORS)):
+            if isinstance(fitted, FIT_ERRORS):
                 report[name] = {"error": str(fitted)[:200], "kept": False}
-            elif isinstance(fitted, Exception):
-                raise fitted
             else:
                 banks[name], report[name] = fitted, {"kept": True}
         return banks, report
@@ -132,20 +132,16 @@ def choose_banks(skill, fit_bank, states, demos, mode: str, *, min_travel: float
     grids = {name: _grid(frequencies, name) for name in names}
     first = [(name, i) for name in names for i in bracket_starts(len(grids[name]), FREQUENCY_START)]
     prefitted = {}
-    for (name, i), fitted in zip(first, run_together([functools.partial(fit_bank, weights[n], grids[n][i])
-                                                      for n, i in first])):
-        if isinstance(fitted, Exception) and not isinstance(fitted, (ValueError, StableFitError)):
-            raise fitted
+    outcomes = run_together([functools.partial(fit_bank, weights[n], grids[n][i]) for n, i in first])
+    for (name, i), fitted in zip(first, raise_unexpected(outcomes, FIT_ERRORS)):
         prefitted.setdefault(name, {})[i] = fitted
     # each mechanism's choice on a thread of its own: they share nothing but the skill, whose
     # rollout filters are per mechanism, so their fits' programs are solved together as they come
     choices = run_together([functools.partial(_auto_choice, skill, name, fit_bank, weights[name], demos, frequencies,
                                               min_travel, tolerance, name in shared_arrives, fit_certified,
                                               prefitted[name]) for name in names])
-    for name, outcome in zip(names, choices):
-        if isinstance(outcome, Exception):
-            raise outcome
-        chosen, report[name] = outcome
+    for name, (chosen, row) in zip(names, raise_unexpected(choices)):
+        report[name] = row
         if chosen is not None:
             banks[name] = chosen
     return banks, report
@@ -224,7 +220,7 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
                 bank = prefitted.pop(index) if index in prefitted else fit_bank(weights, grid[index])
                 if isinstance(bank, Exception):
                     raise bank
-            except (ValueError, StableFitError) as err:
+            except FIT_ERRORS as err:
                 errors.append(str(err)[:200])
             else:
                 fitted[index] = _Candidate(skill, name, "own", bank, grid[index]).measure(demos)
@@ -261,7 +257,7 @@ def _auto_choice(skill, name, fit_bank, weights, demos, frequencies, min_travel,
     if fit_certified is not None and best is None:
         try:
             certified = _Candidate(skill, name, "certified", fit_certified(weights))
-        except (ValueError, StableFitError) as err:
+        except FIT_ERRORS as err:
             row["certified_error"] = str(err)[:200]
         else:
             # (certified systems that stay put arrive only where the movement starts near its goal)
@@ -336,7 +332,7 @@ def _pinned_arriving(skill, name, fit_bank, weights, own, travel_needed, demos, 
             pins = {**pins, **{i: rest[nxt[i]] for i in new}}
             try:
                 systems = fit_bank(weights, base.omega, pins=pins)
-            except (ValueError, StableFitError):
+            except FIT_ERRORS:
                 break
             pinned = _Candidate(skill, name, "own", systems, base.omega, pins=dict(pins)).measure(demos)
             candidates.append(pinned)

@@ -79,7 +79,7 @@ from .learning._em import TOL as HSMM_TOL
 from .learning.lyapunov import estimate_lyapunov_matrix
 from .learning.model_selection import CRITERIA
 from .learning.second_order import fit_second_order_systems, metric_frequency, state_of
-from .learning.solve_together import run_together
+from .learning.solve_together import raise_unexpected, run_together
 from .learning.stable_ds import LinearSystems, StableFitError, fit_stable_linear_systems
 from .weighting import DEFAULT_HSMM_FORM, HSMM_FORMS, Weighting, make_weighting
 
@@ -369,16 +369,12 @@ class Skill:
             own = {name: executed_weights(probe, name, states) for name in banks}
             made = run_together([functools.partial(make, stability)] +
                                 [functools.partial(systems_of, stability, own[name]) for name in banks])
-            if isinstance(made[0], Exception):
-                raise made[0]
+            raise_unexpected(made[:1])             # (the banks' errors are choose_banks' to report)
             skill, prefitted = made[0], dict(zip(banks, made[1:]))
         elif stability != "auto":
             skill = make(stability)
         else:
-            made = run_together([functools.partial(make, kind) for kind in ("certified", "via_points")])
-            for outcome in made:
-                if isinstance(outcome, Exception):
-                    raise outcome
+            made = raise_unexpected(run_together([functools.partial(make, kind) for kind in ("certified", "via_points")]))
             candidates = dict(zip(("certified", "via_points"), made))
             checks = {kind: s.reproduction_check(demos=_spread_subset(demos, AUTO_DEMOS))
                       for kind, s in candidates.items()}

@@ -276,10 +276,8 @@ class GaussianHSMM(EMEstimator):
         """``[predict_proba(X) for X in sequences]``, the sequences shared among threads."""
         check_fitted(self)
         sequences = check_demonstrations(sequences, n_dims=self.means_.shape[1])
-        gaussians, tables = self.gaussians, DurationTables(self.duration_pmf())
-        batch = batch_statistics(sequences, gaussians, self.startprob_, self.transmat_, tables, self.right_censored)
-        return [(self._sequence_stats(gaussians.log_pdf(x), tables) if s is None else s)["gamma"]
-                for x, s in zip(sequences, batch)]
+        return [s["gamma"] for s in self._all_sequence_stats(sequences, self.gaussians,
+                                                             DurationTables(self.duration_pmf()))]
 
     def _free_parameters(self) -> dict:
         return {"s": free_probabilities(self.startprob_), "t": free_probabilities(self.transmat_),
@@ -347,15 +345,19 @@ class GaussianHSMM(EMEstimator):
             warnings.warn("a demonstration cannot end with a segment under the current model; "
                           "treating it as right-censored", RuntimeWarning)
 
+    def _all_sequence_stats(self, sequences, gaussians, tables) -> list[dict]:
+        """:meth:`_sequence_stats` of every sequence, by the threaded batch where it can."""
+        batch = batch_statistics(sequences, gaussians, self.startprob_, self.transmat_, tables, self.right_censored)
+        return [self._sequence_stats(gaussians.log_pdf(x), tables) if s is None else s
+                for x, s in zip(sequences, batch)]
+
     def _e_step(self, demos):
         gaussians, tables = self.gaussians, DurationTables(self.duration_pmf())
         k = self.n_states
         stats = {"start": np.zeros(k), "trans": np.zeros((k, k)), "durations": np.zeros((k, self.dmax_)),
                  "gamma": []}
         total = 0.0
-        batch = batch_statistics(demos, gaussians, self.startprob_, self.transmat_, tables, self.right_censored)
-        for x, s in zip(demos, batch):
-            s = self._sequence_stats(gaussians.log_pdf(x), tables) if s is None else s
+        for s in self._all_sequence_stats(demos, gaussians, tables):
             for key in ("start", "trans", "durations"):
                 stats[key] += s[key]
             stats["gamma"].append(s["gamma"])

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from .solve_together import run_together
+from .solve_together import raise_unexpected, run_together
 from .stable_ds import (
     FORMULATIONS,
     SOLVERS,
@@ -156,13 +156,11 @@ def fit_second_order_systems(states, accelerations, weights, *, omega: float | N
     fits = run_together([functools.partial(_fit_at, Zs, Ys, Hs, D, targets, w, eps, step, formulation, solver,
                                            margin) for w in omegas])
     best = None
-    for w, fit in zip(omegas, fits):
+    for w, fit in zip(omegas, raise_unexpected(fits, StableFitError)):
         if isinstance(fit, StableFitError):
             if omega is not None or w == omegas[-1] and best is None:
                 raise fit
             continue
-        if isinstance(fit, Exception):
-            raise fit
         if best is None or fit[2] < best[2]:
             best = fit
     A, b, cost, P, A0, b0 = best

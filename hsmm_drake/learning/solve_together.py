@@ -43,6 +43,15 @@ def run_together(calls) -> list:
     return results
 
 
+def raise_unexpected(outcomes, expected=()) -> list:
+    """``outcomes`` of :func:`run_together` unchanged, after raising the first exception among them
+    that is not an instance of ``expected`` (those stay in the list, for the caller)."""
+    for outcome in outcomes:
+        if isinstance(outcome, Exception) and not isinstance(outcome, expected):
+            raise outcome
+    return outcomes
+
+
 def solve(solver, prog, z, z_init, options):
     """``solver.Solve(prog, None, options)`` from ``z_init``, together with the programs of the
     other calls of :func:`run_together` when called from one of them."""
