@@ -16,9 +16,11 @@ try:
     if os.environ.get("HSMM_DRAKE_NO_NUMBA"):
         raise ImportError("disabled by HSMM_DRAKE_NO_NUMBA")
     from numba import njit
+    from ._plain_libm import exp as _exp, log as _log   # the EM kernels' exp and log (why: _plain_libm)
     HAVE_NUMBA = True
 except ImportError:   # pragma: no cover - exercised only without numba
     HAVE_NUMBA = False
+    _exp, _log = math.exp, math.log
 
 TINY = 1e-300
 NEGATIVE_WEIGHT = 1e-9
@@ -386,7 +388,7 @@ def _dd_diff(ah, al, bh, bl):
 
 def _exp_or_zero(z):
     """exp(z), or 0 below EM_TINY (so that no subnormal number is made)."""
-    return math.exp(z) if z > EM_LOG_TINY else 0.0
+    return _exp(z) if z > EM_LOG_TINY else 0.0
 
 
 def _lse_pair(ah, al, bh, bl):
@@ -407,7 +409,7 @@ def _enter(vh, vl, lin, j, a, b, new, ref):
             for x in range(a, b + 1):
                 lin[j, x] = _exp_or_zero(_dd_diff(vh[j, x], vl[j, x], vh[j, new], vl[j, new]))
         else:
-            f = math.exp(_dd_diff(ref[j, 0], ref[j, 1], vh[j, new], vl[j, new]))
+            f = _exp(_dd_diff(ref[j, 0], ref[j, 1], vh[j, new], vl[j, new]))
             for x in range(a, b + 1):
                 y = lin[j, x] * f
                 lin[j, x] = y if y > EM_TINY else 0.0      # no subnormals (they are slow)
@@ -434,7 +436,7 @@ def _window_log_sum(vh, vl, lin, pmf, j, a, b, base, sign, ref):
             s += pmf[j, base + sign * x] * lin[j, x]
         if s <= 0.0:
             return NEG_INF, 0.0
-    return _dd_add(ref[j, 0], ref[j, 1], math.log(s), 0.0)
+    return _dd_add(ref[j, 0], ref[j, 1], _log(s), 0.0)
 
 
 def _mix_log(wh, wl, m, weights, column, log_a, index, transmat, k):
@@ -446,7 +448,7 @@ def _mix_log(wh, wl, m, weights, column, log_a, index, transmat, k):
     for i in range(k):
         s += weights[i] * (transmat[i, index] if column else transmat[index, i])
     if s >= EM_SMALL:
-        h, l = _dd_add(wh[m], wl[m], math.log(s), 0.0)
+        h, l = _dd_add(wh[m], wl[m], _log(s), 0.0)
         return h, l, s
     best = -1
     best_v = NEG_INF
@@ -463,7 +465,7 @@ def _mix_log(wh, wl, m, weights, column, log_a, index, transmat, k):
         if la > NEG_INF and wh[i] > NEG_INF:
             ih, il = _dd_add(wh[i], wl[i], la, 0.0)
             total += _exp_or_zero(_dd_diff(ih, il, bh, bl))
-    h, l = _dd_add(bh, bl, math.log(total), 0.0)
+    h, l = _dd_add(bh, bl, _log(total), 0.0)
     return h, l, 0.0
 
 
@@ -499,7 +501,7 @@ def _hsmm_em_loops(log_b, startprob, transmat, pmf, survivor, lo, hi, censored):
     log_a = np.empty((k, k))
     for i in range(k):
         for j in range(k):
-            log_a[i, j] = math.log(transmat[i, j]) if transmat[i, j] > 0 else NEG_INF
+            log_a[i, j] = _log(transmat[i, j]) if transmat[i, j] > 0 else NEG_INF
     ch = np.empty((k, n + 1))          # C_j(t), double-double
     cl = np.empty((k, n + 1))
     for j in range(k):
@@ -521,7 +523,7 @@ def _hsmm_em_loops(log_b, startprob, transmat, pmf, survivor, lo, hi, censored):
     wh = np.empty(k)
     wl = np.empty(k)
     for j in range(k):
-        sh[j, 0], sl[j, 0] = (math.log(startprob[j]) if startprob[j] > 0 else NEG_INF), 0.0
+        sh[j, 0], sl[j, 0] = (_log(startprob[j]) if startprob[j] > 0 else NEG_INF), 0.0
     for t in range(n):
         if t > 0:
             for i in range(k):
@@ -552,7 +554,7 @@ def _hsmm_em_loops(log_b, startprob, transmat, pmf, survivor, lo, hi, censored):
             for tau in range(max(0, n - hi[j]), n):
                 w = survivor[j, n - tau - 1]
                 if w > 0 and qh[j, tau] > NEG_INF:
-                    vh, vl = _dd_add(qh[j, tau], ql[j, tau], math.log(w), 0.0)
+                    vh, vl = _dd_add(qh[j, tau], ql[j, tau], _log(w), 0.0)
                     endh[j], endl[j] = _lse_pair(endh[j], endl[j], vh, vl)
             endh[j], endl[j] = _dd_add(endh[j], endl[j], ch[j, n], cl[j, n])
         else:
@@ -616,7 +618,7 @@ def _hsmm_em_loops(log_b, startprob, transmat, pmf, survivor, lo, hi, censored):
                 w = survivor[j, d_last - 1] if censored else pmf[j, d_last - 1]
             lah, lal = NEG_INF, 0.0
             if w > 0.0:
-                lah, lal = _dd_add(ch[j, n], cl[j, n], math.log(w), 0.0)
+                lah, lal = _dd_add(ch[j, n], cl[j, n], _log(w), 0.0)
             xh, xl = _lse_pair(rh, rl, lah, lal)
             psh, psl = _dd_add(xh, xl, -ch[j, t], -cl[j, t])        # log phi*_t(j)
             p_start = 0.0
@@ -627,7 +629,7 @@ def _hsmm_em_loops(log_b, startprob, transmat, pmf, survivor, lo, hi, censored):
                     bh_, bl_ = _lse_pair(bh_, bl_, xh, xl)
                 if rh > NEG_INF:
                     xh, xl = _dd_add(qh[j, t], ql[j, t], ref_b[j, 0], ref_b[j, 1])
-                    f = math.exp(_dd_diff(xh, xl, lh, ll))
+                    f = _exp(_dd_diff(xh, xl, lh, ll))
                     if f > 0.0:
                         cut = 1e-300 / f               # smaller terms are dropped (< 1e-300 each)
                         for e in range(a, b + 1):
@@ -691,7 +693,7 @@ def _hmm_em_loops(log_b, startprob, transmat):
     log_a = np.empty((k, k))
     for i in range(k):
         for j in range(k):
-            log_a[i, j] = math.log(transmat[i, j]) if transmat[i, j] > 0 else NEG_INF
+            log_a[i, j] = _log(transmat[i, j]) if transmat[i, j] > 0 else NEG_INF
     lb = np.empty((n, k))
     la = np.empty((n, k))              # log alpha_t, its maximum taken out at every step
     lbe = np.empty((n, k))             # log beta_t, likewise
@@ -712,7 +714,7 @@ def _hmm_em_loops(log_b, startprob, transmat):
     for t in range(n):
         for j in range(k):
             if t == 0:
-                prior = math.log(startprob[j]) if startprob[j] > 0 else NEG_INF
+                prior = _log(startprob[j]) if startprob[j] > 0 else NEG_INF
             else:
                 prior = _mix_log(la[t - 1], zero, m, weights, True, log_a, j, transmat, k)[0]
             la[t, j] = prior + lb[t, j]
@@ -727,7 +729,7 @@ def _hmm_em_loops(log_b, startprob, transmat):
     total = 0.0
     for j in range(k):
         total += weights[j]
-    llh, lll = _dd_add(llh, lll, math.log(total), 0.0)
+    llh, lll = _dd_add(llh, lll, _log(total), 0.0)
     nxt = np.empty(k)
     scaled = np.zeros(k)
     for t in range(n - 1, -1, -1):
