@@ -767,15 +767,24 @@ def _hmm_em_loops(log_b, startprob, transmat):
     return gamma, xi, llh + lll, 0
 
 
+def _no_refcounts(function):
+    """``njit`` without numba's reference counting, for a helper that takes arrays and makes none:
+    a counted call increments and decrements its arrays' counts atomically (half the E-step's time,
+    and the arrays the threads of one E-step share bounce between cores). A numba without the
+    option compiles it as usual."""
+    from numba.core.cpu import CPUTargetOptions
+    return njit(cache=True, **({"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}))(function)
+
+
 if HAVE_NUMBA:
     _dd_add = njit(cache=True)(_dd_add)
     _dd_diff = njit(cache=True)(_dd_diff)
     _exp_or_zero = njit(cache=True)(_exp_or_zero)
     _lse_pair = njit(cache=True)(_lse_pair)
-    _enter = njit(cache=True)(_enter)
-    _window_log_sum = njit(cache=True)(_window_log_sum)
-    _mix_log = njit(cache=True)(_mix_log)
-    _largest = njit(cache=True)(_largest)
+    _enter = _no_refcounts(_enter)
+    _window_log_sum = _no_refcounts(_window_log_sum)
+    _mix_log = _no_refcounts(_mix_log)
+    _largest = _no_refcounts(_largest)
     hsmm_em_pass = njit(cache=True, nogil=True)(_hsmm_em_loops)
     hsmm_em_batch = njit(cache=True, nogil=True)(_hsmm_em_batch)
     hmm_em_pass = njit(cache=True)(_hmm_em_loops)

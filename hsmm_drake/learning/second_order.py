@@ -186,7 +186,8 @@ def _fit_at(Z, Y, H, D, targets, omega, eps, step, formulation, solver, terminal
     data = _Data(columns=columns, features=features, y=y, H=H, mu=mu, s_v=1.0, targets=targets, offset=offset,
                  centres=np.zeros((len(targets), D)))
     z0 = _weighted_least_squares(data)
-    prog, z = _program(data, D, eps * tau, None if step is None else step / tau, formulation, terminal_eps * tau)
+    Q, lin, k = _quadratic_cost(data, formulation)
+    prog, z = _program(data, D, (Q, lin, k), eps * tau, None if step is None else step / tau, terminal_eps * tau)
     result, name = _solve(prog, z, z0, solver)
     if not result.is_success():
         raise StableFitError(f"second-order fit with {name} failed: {_status_text(result)}")
@@ -194,15 +195,15 @@ def _fit_at(Z, Y, H, D, targets, omega, eps, step, formulation, solver, terminal
     F, c = _unscale(sol, data, D, mu, scale, tau)
     F0, c0 = _unscale(z0, data, D, mu, scale, tau)
     F, c = _verify(F, c, P, eps, step, name, result, targets, D)
-    Q, lin, k = _quadratic_cost(data, formulation)
     # the cost is in the dimensionless accelerations y = a tau^2 / scale; in physical units it is
     # comparable between frequencies
     cost = float(0.5 * sol @ Q @ sol + lin @ sol + k) * (scale * omega * omega) ** 2
     return F, c, cost, P, F0, c0
 
 
-def _program(data: _Data, D: int, eps: float, step: float | None, formulation: str, terminal_eps: float):
-    """The program in dimensionless units: F~ = [[0, I], [A~]] contracts in P0 (x) I."""
+def _program(data: _Data, D: int, cost, eps: float, step: float | None, terminal_eps: float):
+    """The program in dimensionless units: F~ = [[0, I], [A~]] contracts in P0 (x) I; ``cost`` is
+    the (Q, c, k) of :func:`_quadratic_cost`."""
     from pydrake.solvers import MathematicalProgram
     from scipy.linalg import solve_continuous_lyapunov
 
@@ -232,8 +233,7 @@ def _program(data: _Data, D: int, eps: float, step: float | None, formulation: s
             rho = 1.0 - step * rate
             PM = P @ (np.eye(2 * D) + step * top)
             prog.AddLinearMatrixInequalityConstraint([np.block([[rho * P, PM.T], [PM, rho * P]])] + stepped, entries)
-    Q, c, k = _quadratic_cost(data, formulation)
-    prog.AddQuadraticCost(Q, c, k, z, is_convex=True)
+    prog.AddQuadraticCost(*cost, z, is_convex=True)
     return prog, z
 
 
