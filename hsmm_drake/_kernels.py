@@ -365,6 +365,7 @@ EM_HEADROOM = 300.0   # after a recomputation the largest entry of a row is e^EM
 EM_TINY = 1e-250      # smaller entries are dropped: negligible next to EM_SMALL, and products of an
 EM_LOG_TINY = math.log(EM_TINY)   # entry with p_j(d) stay normal numbers (subnormal arithmetic is slow)
 NEG_INF = -np.inf
+EXP_ZERO = -746.0     # exp(z) rounds to 0 for z <= EXP_ZERO
 
 
 # double-double arithmetic: a value is the pair (hi, lo) with |lo| <= ulp(hi) / 2
@@ -629,7 +630,8 @@ def _hsmm_em_loops(log_b, startprob, transmat, pmf, survivor, lo, hi, censored):
                     bh_, bl_ = _lse_pair(bh_, bl_, xh, xl)
                 if rh > NEG_INF:
                     xh, xl = _dd_add(qh[j, t], ql[j, t], ref_b[j, 0], ref_b[j, 1])
-                    f = _exp(_dd_diff(xh, xl, lh, ll))
+                    z = _dd_diff(xh, xl, lh, ll)
+                    f = 0.0 if z <= EXP_ZERO else _exp(z)     # exp rounds to 0 there, by a slow path
                     if f > 0.0:
                         cut = 1e-300 / f               # smaller terms are dropped (< 1e-300 each)
                         for e in range(a, b + 1):
