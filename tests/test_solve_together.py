@@ -1,5 +1,6 @@
-"""Fits run together (learning.solve_together): the same results as one after another, errors
-handed back in order, and a skill learned with them identical to one learned serially."""
+"""Fits run together (learning.solve_together): the same results as one after another, a program
+solved without the GIL exactly as by a plain Solve, errors handed back in order, and a skill
+learned with them identical to one learned serially."""
 
 import threading
 
@@ -33,14 +34,21 @@ def test_fits_run_together_equal_the_same_fits_one_after_another(monkeypatch):
         assert np.array_equal(a.A, b.A) and np.array_equal(a.b, b.b)       # bit for bit
 
 
-def test_programs_are_gathered_into_one_batch(monkeypatch):
-    sizes = []
-    batch = solve_together._solve_batch
-    monkeypatch.setattr(solve_together, "_solve_batch", lambda b: sizes.append(len(b)) or batch(b))
-    monkeypatch.setenv("HSMM_DRAKE_THREADS", "2")
-    problems = [second_order_problem(seed) for seed in range(3)]
-    solve_together.run_together([lambda p=p: fit_second_order_systems(*p[:3], omega=3.0, **p[3]) for p in problems])
-    assert sizes == [3]
+def test_a_program_solved_without_the_lock_is_the_one_solve_returns():
+    captured = []
+    real = solve_together.solve
+    with pytest.MonkeyPatch.context() as patch:     # catch the programs of a fit
+        patch.setattr(solve_together, "solve", lambda *a: captured.append(a) or real(*a))
+        problem = second_order_problem(3)
+        fit_second_order_systems(*problem[:3], omega=3.0, **problem[3])
+    assert captured
+    solver, prog, z, z_init, options = captured[0]
+    released = real(solver, prog, z, z_init, options)
+    prog.SetInitialGuess(z, z_init)
+    held = solver.Solve(prog, None, options)
+    assert released.is_success() and held.is_success()
+    assert np.array_equal(released.GetSolution(z), held.GetSolution(z))    # bit for bit
+    assert released.get_optimal_cost() == held.get_optimal_cost()
 
 
 def test_errors_come_back_in_order_and_other_calls_still_finish():
