@@ -117,13 +117,23 @@ def _single_threaded_blas(function):
     0.1 ms to 160 ms (measured here with two benchmark workers running)."""
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
-        try:
-            from threadpoolctl import threadpool_limits
-        except ImportError:          # pragma: no cover - threadpoolctl is a dependency
+        controller = _blas_controller()
+        if controller is None:       # pragma: no cover - threadpoolctl is a dependency
             return function(*args, **kwargs)
-        with threadpool_limits(limits=1, user_api="blas"):
+        with controller.limit(limits=1, user_api="blas"):
             return function(*args, **kwargs)
     return wrapper
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller():
+    """threadpoolctl's view of the loaded BLAS libraries, found once (a search of the process's
+    libraries takes about 4 ms, and a fit with ``n_states="auto"`` enters the wrapper some ten times)."""
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:              # pragma: no cover - threadpoolctl is a dependency
+        return None
+    return ThreadpoolController()
 
 
 @dataclass
