@@ -2,6 +2,7 @@
 
     python tests/benchmarks/bench_learning.py [--seeds 0-2] [--lasa Angle,CShape,...] [--letters 0]
                                               [--json PATH] [--option order=1 --option n_states=6 ...]
+                                              [--against DIR]
 
 The issue's case: 10 demonstrations of 200 samples in 2-D, dt = 0.01 s: the four test shapes of
 :mod:`hsmm_drake.shapes`, each drawn with every seed of ``--seeds``; and, for data drawn by
@@ -10,16 +11,29 @@ people, LASA shapes (7 demonstrations resampled to 200 samples); and the 24 lett
 search over K runs longer than the test shapes'. One warm-up fit first (numba
 compiles its kernels once per process). Prints one row per fit (seconds, the number of states and
 the formulation chosen, the search's candidates) and the medians; ``--json`` writes them.
+
+``--against DIR`` measures side by side: DIR is another checkout of the package (``git worktree
+add DIR REV``), and two worker processes, one importing each tree, fit every case in turn (which
+goes first alternates), on the same demonstrations. This machine's speed drifts by a quarter
+within minutes, so only such figures compare two commits: each row has both times and their
+ratio, the summary the medians of both and the median ratio per group, and whether the two
+learned the same K, formulation and search.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
+
+import numpy as np
 
 from _letters import NAMES as LETTER_NAMES
 from _letters import make_letter
@@ -67,14 +81,20 @@ def main(argv=None) -> int:
     parser.add_argument("--option", type=parse_option, action="append", default=[],
                         help="a Skill.fit keyword, key=value (repeatable), e.g. order=1")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--against", type=Path, help="another checkout: measure both side by side")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
+    if args.worker:
+        return worker()
     options = dict(args.option)
     cases = [(f"own:{name}:{seed}", *make_shape(name, n_demos=10, n_samples=200, dt=0.01, seed=seed))
              for name in SHAPES for seed in parse_seeds(args.seeds)]
     cases += [(name, *load_lasa(name, n_samples=200)) for name in args.lasa.split(",") if name]
     cases += [(f"letter:{name}:{seed}", *make_letter(name, seed=seed))
               for seed in (parse_seeds(args.letters) if args.letters else ()) for name in LETTER_NAMES]
+    if args.against is not None:
+        return side_by_side(cases, options, args.against, args.json)
     Skill.fit(cases[0][1][:2], cases[0][2], 3)                       # warm-up: numba compiles here
     rows = []
     print(f"Skill.fit(demos, dt{''.join(f', {k}={v!r}' for k, v in options.items())}), one process")
@@ -98,6 +118,74 @@ def main(argv=None) -> int:
     if args.json:
         args.json.write_text(json.dumps({"options": options, "rows": rows, "summary": summary}, indent=1))
         print(f"wrote {args.json}")
+    return 0
+
+
+def worker() -> int:
+    """Fit the cases named on stdin (JSON lines: an .npz of demonstrations, dt, options), one JSON
+    row of :func:`timed_fit` on stdout per case; the package is whichever PYTHONPATH gives."""
+    import hsmm_drake
+    print(json.dumps({"package": str(Path(hsmm_drake.__file__).parent)}), flush=True)
+    warmed = False
+    for line in sys.stdin:
+        request = json.loads(line)
+        with np.load(request["demos"]) as data:
+            demos = [data[f"d{i}"] for i in range(len(data.files))]
+        if not warmed:                    # numba compiles here, outside the timing
+            Skill.fit(demos[:2], request["dt"], 3)
+            warmed = True
+        print(json.dumps(timed_fit(demos, request["dt"], request["options"])), flush=True)
+    return 0
+
+
+def side_by_side(cases, options, other: Path, json_path) -> int:
+    """Every case fitted by a worker on this tree and one on ``other``, in turn (see the module)."""
+    other = other.resolve()
+    if not (other / "hsmm_drake" / "__init__.py").is_file():
+        raise SystemExit(f"--against {other}: no hsmm_drake package there")
+    here = Path(__file__).resolve().parents[2]
+    workers = {}
+    for label, tree in (("this", here), ("other", other)):
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(Path(__file__).parent)]))
+        workers[label] = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker"], env=env,
+                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1)
+        print(f"{label}: {json.loads(workers[label].stdout.readline())['package']}")
+    rows = []
+    print(f"{'case':22s} {'this s':>7s} {'other s':>7s} {'ratio':>6s}  same K, formulation, search")
+    with tempfile.TemporaryDirectory() as tmp:
+        for n, (name, demos, dt) in enumerate(cases):
+            path = Path(tmp) / "demos.npz"
+            np.savez(path, **{f"d{i}": np.asarray(x) for i, x in enumerate(demos)})
+            request = json.dumps({"demos": str(path), "dt": dt, "options": options}) + "\n"
+            result = {}
+            for label in (("this", "other") if n % 2 == 0 else ("other", "this")):
+                workers[label].stdin.write(request)
+                result[label] = json.loads(workers[label].stdout.readline())
+            same = all(result["this"][k] == result["other"][k] for k in ("n_states", "stability", "candidates"))
+            row = {"case": name, "this": result["this"], "other": result["other"], "same": same,
+                   "ratio": result["this"]["seconds"] / result["other"]["seconds"]}
+            rows.append(row)
+            print(f"{name:22s} {result['this']['seconds']:7.2f} {result['other']['seconds']:7.2f} "
+                  f"{row['ratio']:6.2f}  {same}", flush=True)
+    for w in workers.values():
+        w.stdin.close()
+        w.wait()
+    summary = {}
+    for group, test in (("own", lambda c: c.startswith("own:")), ("letters", lambda c: c.startswith("letter:")),
+                        ("lasa", lambda c: not c.startswith(("own:", "letter:")))):
+        chosen = [r for r in rows if test(r["case"])]
+        if chosen:
+            summary[group] = {"median_this_s": statistics.median(r["this"]["seconds"] for r in chosen),
+                              "median_other_s": statistics.median(r["other"]["seconds"] for r in chosen),
+                              "median_ratio": statistics.median(r["ratio"] for r in chosen)}
+            print(f"{group:8s} median this {summary[group]['median_this_s']:.2f} s, other "
+                  f"{summary[group]['median_other_s']:.2f} s, median ratio {summary[group]['median_ratio']:.3f}")
+    summary["same_choices"] = sum(r["same"] for r in rows)
+    print(f"the same K, formulation and search in {summary['same_choices']} of {len(rows)} cases")
+    if json_path:
+        json_path.write_text(json.dumps({"options": options, "against": str(other), "rows": rows,
+                                         "summary": summary}, indent=1))
+        print(f"wrote {json_path}")
     return 0
 
 
