@@ -771,9 +771,8 @@ def _hmm_em_loops(log_b, startprob, transmat):
 
 def _no_refcounts(function):
     """``njit`` without numba's reference counting, for a helper that takes arrays and makes none:
-    a counted call increments and decrements its arrays' counts atomically (half the E-step's time,
-    and the arrays the threads of one E-step share bounce between cores). A numba without the
-    option compiles it as usual."""
+    a counted call increments and decrements its arrays' counts atomically (half of the E-step
+    kernel's time under perf). A numba without the option compiles it as usual."""
     from numba.core.cpu import CPUTargetOptions
     return njit(cache=True, **({"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}))(function)
 
